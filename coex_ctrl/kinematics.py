@@ -1,0 +1,183 @@
+"""Forward kinematics and the recursive Jacobian algorithm of the seed's Table I.
+
+One forward pass over the tree gives, for every requested frame, its world pose, its
+6 x nv Jacobian and its acceleration bias ``J̇ v``, and the CoM with its Jacobian and
+bias (seed eqs. 1-9, Table I). The recursion runs in world-aligned coordinates, as the
+seed's does: ``ω_i = ω_λ(i) + ⁰R_i z_g q̇_i`` (eq. 1).
+
+Conventions of the results (Pinocchio's ``LOCAL_WORLD_ALIGNED``):
+
+* a frame Jacobian is 6 x nv, rows ``[linear; angular]``: the velocity of the frame
+  origin and the angular velocity of the frame, both in world axes;
+* ``J̇ v`` is the frame's classical acceleration when ``v̇ = 0`` (world axes,
+  ``[linear; angular]``), so that ``[p̈; ω̇] = J v̇ + J̇ v``;
+* columns follow the generalized velocity ``v = [base linear velocity (base frame), base
+  angular velocity (base frame), joint rates]``.
+
+Table I's ``J̇`` matrices are exact only when multiplied by ``v`` (its line 24 drops the
+term ``s(r_i) s(ω_i) J_ω``, which vanishes on ``v`` because ``J_ω v = ω``), so this module
+carries the products ``J̇_ω v`` and ``J̇_v v`` as vectors: the same recursion, O(n)
+vectors instead of matrices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coex_ctrl.model import HINGE, RobotModel
+from coex_ctrl.spatial import quat_to_rot, rotation_about, skew
+
+__all__ = ["Kinematics", "compute", "jcalc", "link_placements"]
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Kinematic quantities at one state; see the module docstring for conventions.
+
+    Attributes:
+        pos: frame name -> (3,) world position of the origin, m.
+        rot: frame name -> (3, 3) rotation world <- frame.
+        J: frame name -> (6, nv) world-aligned Jacobian at the origin, [linear; angular].
+        Jdot_v: frame name -> (6,) ``J̇ v``, m/s^2 and rad/s^2, [linear; angular].
+        com: (3,) centre of mass in world, m.
+        J_com: (3, nv) CoM Jacobian.
+        Jdot_v_com: (3,) ``J̇_com v``, m/s^2.
+    """
+
+    pos: dict[str, np.ndarray]
+    rot: dict[str, np.ndarray]
+    J: dict[str, np.ndarray]
+    Jdot_v: dict[str, np.ndarray]
+    com: np.ndarray
+    J_com: np.ndarray
+    Jdot_v_com: np.ndarray
+
+
+def jcalc(model: RobotModel, i: int, qi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Placement of link ``i`` in its parent link at joint position ``qi``.
+
+    The seed's ``X_J(i) X_T(i)`` (Table III/IV lines 4-5) as a rotation and a translation.
+
+    Returns:
+        ``(E, r)``: rotation parent link <- link ``i`` and the link origin in parent link
+        coordinates (m).
+    """
+    dq = qi - model.q_ref[i]
+    if model.joint_type[i] == HINGE:
+        return model.tree_rotation[i] @ rotation_about(model.axis[i], dq), model.tree_position[i]
+    E = model.tree_rotation[i]
+    return E, model.tree_position[i] + E @ model.axis[i] * dq
+
+
+def link_placements(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World placements of all link frames (forward kinematics).
+
+    Args:
+        q: (nq,) configuration, already validated (see ``RobotModel.check_q``).
+
+    Returns:
+        ``(R, p)``: (n_links, 3, 3) rotations world <- link and (n_links, 3) origins, m.
+    """
+    R = np.empty((model.n_links, 3, 3))
+    p = np.empty((model.n_links, 3))
+    R[0], p[0] = quat_to_rot(q[3:7]), q[:3]
+    for i in range(1, model.n_links):
+        lam = model.parent[i]
+        E, r = jcalc(model, i, q[6 + i])
+        R[i] = R[lam] @ E
+        p[i] = p[lam] + R[lam] @ r
+    return R, p
+
+
+def compute(
+    model: RobotModel, q: np.ndarray, v: np.ndarray, frames: list[str] | None = None
+) -> Kinematics:
+    """Frame poses, Jacobians and ``J̇ v``, CoM and its Jacobian: Table I in one pass.
+
+    Args:
+        model: the robot.
+        q: (nq,) configuration, MuJoCo's qpos layout (quaternion w x y z).
+        v: (nv,) generalized velocity, base twist in the base frame.
+        frames: names of the frames to evaluate; ``None`` for all of ``model.frames``.
+
+    Raises:
+        ValueError: bad shapes, non-finite values, a zero quaternion, an unknown frame.
+    """
+    q = model.check_q(q)
+    v = model.check_vector(v, "v", model.nv)
+    names = model.frame_names if frames is None else list(frames)
+    placements = [model.frame(name) for name in names]
+    n, nv = model.n_links, model.nv
+
+    R, p = link_placements(model, q)
+    Jw = np.zeros((n, 3, nv))  # J_ω^i: angular Jacobian of link i
+    Jv = np.zeros((n, 3, nv))  # J_v^i: Jacobian of the link origin's velocity
+    w = np.empty((n, 3))  # ω_i
+    Jdot_w_v = np.empty((n, 3))  # J̇_ω^i v
+    Jdot_v_v = np.empty((n, 3))  # J̇_v^i v
+
+    # Table I lines 1-16, the floating base. With the base twist in the base frame, the six
+    # virtual joints act along and about the base axes ⁰R_i z_g = columns of R_0: three
+    # prismatic ones (lines 3-7, J_ω column 0) and three revolute ones at the base origin
+    # (lines 8-13, r = 0 so their J_v columns vanish).
+    Jv[0][:, 0:3] = R[0]
+    Jw[0][:, 3:6] = R[0]
+    w[0] = R[0] @ v[3:6]
+    Jdot_w_v[0] = 0.0  # line 11: s(ω) ⁰R z_g times the base angular rate gives ω × ω = 0
+    Jdot_v_v[0] = np.cross(w[0], R[0] @ v[0:3])  # line 7: s(ω) ⁰R z_g times the linear rate
+
+    # Table I lines 17-30: the joints, parents before children (any tree, not only legs).
+    for i in range(1, n):
+        lam, k = model.parent[i], 5 + i
+        a = R[i] @ model.axis[i]  # ⁰R_i z_g, the joint axis in world
+        r = p[i] - p[lam]  # from the parent's link origin to this joint's anchor
+        # Lines 21-22 (eqs. 3-4). r_i runs from the parent's anchor, so the parent's
+        # angular Jacobian carries the point; the seed writes the same with r_i measured
+        # from joint i and J_ω^i, which differs only by the new column's a × 0 = 0.
+        Jw[i] = Jw[lam]
+        Jv[i] = Jv[lam] - skew(r) @ Jw[lam]
+        # Lines 23-24 (eqs. 5-6) times v: d/dt(s(r) J_ω) v with ṙ = ω_λ × r.
+        Jdot_w_v[i] = Jdot_w_v[lam]
+        Jdot_v_v[i] = (
+            Jdot_v_v[lam] + np.cross(Jdot_w_v[lam], r) + np.cross(w[lam], np.cross(w[lam], r))
+        )
+        qd = v[k]
+        if model.joint_type[i] == HINGE:
+            Jw[i][:, k] = a
+            w[i] = w[lam] + a * qd  # eq. 1
+            Jdot_w_v[i] += np.cross(w[lam], a) * qd  # the new column's s(ω_i) ⁰R_i z_g
+        else:  # a slide joint adds a J_v column along its axis (derived, not in the seed)
+            Jv[i][:, k] = a
+            w[i] = w[lam]
+            Jdot_v_v[i] += 2.0 * np.cross(w[lam], a) * qd
+
+    def point(i: int, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobian and J̇ v of the point at world offset r from link i's origin (eqs. 8-9)."""
+        J_point = Jv[i] - skew(r) @ Jw[i]
+        bias = Jdot_v_v[i] + np.cross(Jdot_w_v[i], r) + np.cross(w[i], np.cross(w[i], r))
+        return J_point, bias
+
+    pos, rot, J, Jdot_v = {}, {}, {}, {}
+    for name, f in zip(names, placements, strict=True):
+        i = f.link
+        rot[name] = R[i] @ f.rotation
+        r = R[i] @ f.position
+        pos[name] = p[i] + r
+        J_point, bias = point(i, r)
+        J[name] = np.vstack((J_point, Jw[i]))
+        Jdot_v[name] = np.concatenate((bias, Jdot_w_v[i]))
+
+    # Lines 25-32 (eqs. 7-9): the CoM Jacobian as the mass-weighted sum over links.
+    com = np.zeros(3)
+    J_com = np.zeros((3, nv))
+    Jdot_v_com = np.zeros(3)
+    for i in range(n):
+        r = R[i] @ model.com[i]
+        J_point, bias = point(i, r)
+        com += model.mass[i] * (p[i] + r)
+        J_com += model.mass[i] * J_point
+        Jdot_v_com += model.mass[i] * bias
+    M = model.total_mass
+    return Kinematics(pos, rot, J, Jdot_v, com / M, J_com / M, Jdot_v_com / M)

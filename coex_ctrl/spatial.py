@@ -1,0 +1,116 @@
+"""Spatial (6D) vector algebra in Featherstone's notation, as the seed's Tables III and IV use it.
+
+Inside the recursive algorithms a spatial motion vector is ``[angular; linear]`` and a
+spatial force vector is ``[torque; force]`` (Featherstone, *Rigid Body Dynamics
+Algorithms*, 2008, chapter 2). The public API of :mod:`coex_ctrl.kinematics` and
+:mod:`coex_ctrl.dynamics` converts to Pinocchio's ``[linear; angular]`` at its boundary.
+
+A Plücker transform ``X = plucker(E, r)`` maps motion vectors from frame A to frame B,
+where ``E`` is the 3 x 3 coordinate rotation from A to B (B's axes expressed in A,
+transposed) and ``r`` is the position of B's origin in A coordinates. Force vectors
+transform with ``X^* = X^{-T}``; a force in B coordinates maps back to A with ``X^T``
+(Featherstone's ``^{λ(i)}X_i^* = ^iX_{λ(i)}^T``, seed Table III line 6).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "crf",
+    "crm",
+    "plucker",
+    "plucker_inverse",
+    "quat_to_rot",
+    "rotation_about",
+    "skew",
+    "spatial_inertia",
+]
+
+
+def skew(r: np.ndarray) -> np.ndarray:
+    """The 3 x 3 matrix ``s(r)`` with ``s(r) @ x == np.cross(r, x)`` (the seed's ``s(·)``)."""
+    return np.array(
+        [
+            [0.0, -r[2], r[1]],
+            [r[2], 0.0, -r[0]],
+            [-r[1], r[0], 0.0],
+        ]
+    )
+
+
+def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of a right-hand rotation by ``angle`` (rad) about the unit ``axis``.
+
+    Rodrigues' formula; the result maps vectors of the rotated frame into the fixed one.
+    """
+    K = skew(axis)
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def quat_to_rot(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix (world <- body) of a unit quaternion in MuJoCo's order ``w x y z``."""
+    w, x, y, z = quat
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def plucker(E: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Motion transform ``X = rot(E) xlt(r)`` from frame A to frame B (6 x 6).
+
+    Args:
+        E: 3 x 3 coordinate rotation from A to B.
+        r: position of B's origin in A coordinates, m.
+    """
+    X = np.zeros((6, 6))
+    X[:3, :3] = E
+    X[3:, 3:] = E
+    X[3:, :3] = -E @ skew(r)
+    return X
+
+
+def plucker_inverse(X: np.ndarray) -> np.ndarray:
+    """Inverse of a motion transform (from B back to A), without a general 6 x 6 inverse."""
+    E = X[:3, :3]
+    Xi = np.zeros((6, 6))
+    Xi[:3, :3] = E.T
+    Xi[3:, 3:] = E.T
+    Xi[3:, :3] = X[3:, :3].T
+    return Xi
+
+
+def crm(v: np.ndarray) -> np.ndarray:
+    """Motion cross product matrix: ``crm(v) @ m == v × m`` for spatial motion vectors."""
+    w, u = v[:3], v[3:]
+    X = np.zeros((6, 6))
+    X[:3, :3] = skew(w)
+    X[3:, 3:] = X[:3, :3]
+    X[3:, :3] = skew(u)
+    return X
+
+
+def crf(v: np.ndarray) -> np.ndarray:
+    """Force cross product matrix: ``crf(v) @ f == v ×* f`` (equals ``-crm(v).T``)."""
+    return -crm(v).T
+
+
+def spatial_inertia(mass: float, com: np.ndarray, inertia_com: np.ndarray) -> np.ndarray:
+    """6 x 6 spatial inertia about a frame's origin, in that frame's coordinates.
+
+    Args:
+        mass: kg.
+        com: centre of mass in the frame, m.
+        inertia_com: 3 x 3 rotational inertia about the CoM, frame axes, kg m^2.
+    """
+    C = skew(com)
+    I = np.zeros((6, 6))
+    I[:3, :3] = inertia_com + mass * C @ C.T
+    I[:3, 3:] = mass * C
+    I[3:, :3] = mass * C.T
+    I[3:, 3:] = mass * np.eye(3)
+    return I
