@@ -21,7 +21,7 @@ import numpy as np
 
 from coex_ctrl.kinematics import jcalc, link_placements
 from coex_ctrl.model import HINGE, RobotModel
-from coex_ctrl.spatial import crf, crm, plucker, quat_to_rot, skew
+from coex_ctrl.spatial import crf, crm, cross, plucker, quat_to_rot, skew
 
 __all__ = [
     "centroidal_map",
@@ -194,7 +194,7 @@ def _link_wrenches(
         frame = model.frame(name)
         i = frame.link
         origin = p[i] + R[i] @ frame.position
-        torque_at_link = w[3:] + np.cross(origin - p[i], w[:3])
+        torque_at_link = w[3:] + cross(origin - p[i], w[:3])
         lam_e[i, :3] += R[i].T @ torque_at_link
         lam_e[i, 3:] += R[i].T @ w[:3]
     return lam_e

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coex_ctrl.model import HINGE, RobotModel
-from coex_ctrl.spatial import quat_to_rot, rotation_about, skew
+from coex_ctrl.spatial import cross, quat_to_rot, rotation_about, skew
 
 __all__ = ["Kinematics", "compute", "jcalc", "link_placements"]
 
@@ -126,7 +126,7 @@ def compute(
     Jw[0][:, 3:6] = R[0]
     w[0] = R[0] @ v[3:6]
     Jdot_w_v[0] = 0.0  # line 11: s(ω) ⁰R z_g times the base angular rate gives ω × ω = 0
-    Jdot_v_v[0] = np.cross(w[0], R[0] @ v[0:3])  # line 7: s(ω) ⁰R z_g times the linear rate
+    Jdot_v_v[0] = cross(w[0], R[0] @ v[0:3])  # line 7: s(ω) ⁰R z_g times the linear rate
 
     # Table I lines 17-30: the joints, parents before children (any tree, not only legs).
     for i in range(1, n):
@@ -140,23 +140,21 @@ def compute(
         Jv[i] = Jv[lam] - skew(r) @ Jw[lam]
         # Lines 23-24 (eqs. 5-6) times v: d/dt(s(r) J_ω) v with ṙ = ω_λ × r.
         Jdot_w_v[i] = Jdot_w_v[lam]
-        Jdot_v_v[i] = (
-            Jdot_v_v[lam] + np.cross(Jdot_w_v[lam], r) + np.cross(w[lam], np.cross(w[lam], r))
-        )
+        Jdot_v_v[i] = Jdot_v_v[lam] + cross(Jdot_w_v[lam], r) + cross(w[lam], cross(w[lam], r))
         qd = v[k]
         if model.joint_type[i] == HINGE:
             Jw[i][:, k] = a
             w[i] = w[lam] + a * qd  # eq. 1
-            Jdot_w_v[i] += np.cross(w[lam], a) * qd  # the new column's s(ω_i) ⁰R_i z_g
+            Jdot_w_v[i] += cross(w[lam], a) * qd  # the new column's s(ω_i) ⁰R_i z_g
         else:  # a slide joint adds a J_v column along its axis (derived, not in the seed)
             Jv[i][:, k] = a
             w[i] = w[lam]
-            Jdot_v_v[i] += 2.0 * np.cross(w[lam], a) * qd
+            Jdot_v_v[i] += 2.0 * cross(w[lam], a) * qd
 
     def point(i: int, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Jacobian and J̇ v of the point at world offset r from link i's origin (eqs. 8-9)."""
         J_point = Jv[i] - skew(r) @ Jw[i]
-        bias = Jdot_v_v[i] + np.cross(Jdot_w_v[i], r) + np.cross(w[i], np.cross(w[i], r))
+        bias = Jdot_v_v[i] + cross(Jdot_w_v[i], r) + cross(w[i], cross(w[i], r))
         return J_point, bias
 
     pos, rot, J, Jdot_v = {}, {}, {}, {}

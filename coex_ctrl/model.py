@@ -360,7 +360,7 @@ class RobotModel:
             tau_limit[k] = limit if np.isinf(tau_limit[k]) else tau_limit[k] + limit
 
         return cls(
-            name=mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MODEL, 0) or "model",
+            name=bytes(m.names).split(b"\0", 1)[0].decode() or "model",
             link_names=[body_name[b] for b in links],
             joint_names=joint_names,
             parent=np.array(parent, dtype=int),

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "cross",
     "crf",
     "crm",
     "plucker",
@@ -36,6 +37,13 @@ def skew(r: np.ndarray) -> np.ndarray:
             [r[2], 0.0, -r[0]],
             [-r[1], r[0], 0.0],
         ]
+    )
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` of two 3-vectors (``np.cross`` costs several times more on 3-vectors)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
 
 
