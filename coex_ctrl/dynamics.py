@@ -191,7 +191,9 @@ def _link_wrenches(
     R, p = link_placements(model, q)
     for name, wrench in f_ext.items():
         w = model.check_vector(wrench, f"f_ext[{name!r}]", 6)
-        frame = model.frame(name)
+        if name not in model.frames:
+            raise ValueError(f"f_ext names unknown frame {name!r}; known: {model.frame_names}")
+        frame = model.frames[name]
         i = frame.link
         origin = p[i] + R[i] @ frame.position
         torque_at_link = w[3:] + cross(origin - p[i], w[:3])

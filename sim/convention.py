@@ -20,7 +20,6 @@ def base_rotation(qpos: np.ndarray) -> np.ndarray:
     return quat_to_rot(qpos[3:7] / np.linalg.norm(qpos[3:7]))
 
 
-
 def v_from_qvel(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     """The controller's ``v`` from MuJoCo's ``qvel`` (base linear velocity to the base frame)."""
     v = np.array(qvel, dtype=float)
