@@ -26,6 +26,7 @@ from coex_ctrl.spatial import crf, crm, cross, plucker, quat_to_rot, skew
 __all__ = [
     "centroidal_map",
     "floating_base_inverse_dynamics",
+    "generalized_gravity",
     "inverse_dynamics",
     "mass_matrix",
     "mne",
@@ -169,12 +170,22 @@ def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
     M1 = np.empty_like(fw.J)
     for i in range(model.n_links):
         M1[i] = crf(fw.vel[i]) @ I[i] @ fw.J[i] + I[i] @ fw.Jdot[i]
-    f_g = np.einsum("kab,kb->ka", I, fw.g)
-    # Lines 13-21: M_2,λ = M_1,λ + Σ ^λX_i^* M_2,i, and the same for f_g.
+    # Lines 13-21: M_2,λ = M_1,λ + Σ ^λX_i^* M_2,i (f_g in _gravity).
     M2 = _backward(model, fw, M1)
-    f_g = _backward(model, fw, f_g)
     # Lines 23-26: C = [k_fb; C_r], G = [f_fb,g; G_r].
-    return _generalized(model, fw, M2), _generalized(model, fw, f_g)
+    return _generalized(model, fw, M2), _gravity(model, fw)
+
+
+def _gravity(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+    """G of Table IV: f_g,i = I_i g_i (line 10), summed to the base (line 21), projected."""
+    f_g = np.einsum("kab,kb->ka", model.inertia, fw.g)
+    return _generalized(model, fw, _backward(model, fw, f_g))
+
+
+def generalized_gravity(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """``G(q)`` alone (nv), the gravity part of :func:`mne` without its velocity terms."""
+    q = model.check_q(q)
+    return _gravity(model, _forward(model, q, None))
 
 
 def _link_wrenches(

@@ -1,18 +1,103 @@
-"""``coex-sim``: the project's command line.
+"""``coex-sim``: run scenarios, list wearers, validate the dynamics.
 
 Subcommands:
-    validate   check our kinematics and dynamics against MuJoCo on random states
+    run SCENARIO   run a scenario file headless; write its .rrd log and metrics JSON
+    wearers        list the twelve study wearers and their total system mass
+    validate       check our kinematics and dynamics against MuJoCo on random states
+
+Exit status: 0 success, 1 the run fell or the controller failed (files still written),
+2 bad input (scenario file, option), nothing written.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
+from tqdm import tqdm
+
+from sim.scenario import ScenarioError, load_scenario
+from sim.subjects import EXO_MASS, nominal_wearer, study_wearers
 from sim.validate import validate
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
+
+
+def _run(args: argparse.Namespace) -> int:
+    from sim.experiment import run_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        changes = {}
+        if args.wearer is not None:
+            changes["wearer"] = args.wearer if args.wearer == "nominal" else int(args.wearer)
+        if args.duration is not None:
+            changes["duration"] = args.duration
+        if args.controller is not None:
+            changes["controller"] = replace(scenario.controller, name=args.controller)
+        if changes:
+            scenario = scenario.replace(**changes)
+    except (ScenarioError, ValueError) as err:
+        print(f"coex-sim run: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.log) if args.log else Path("out") / f"{scenario.name}_w{scenario.wearer}"
+    bar = tqdm(
+        total=round(scenario.duration, 3),
+        unit="sim s",
+        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]",
+        disable=None if not args.quiet else True,
+        file=sys.stderr,
+    )
+
+    def progress(t: float) -> None:
+        bar.update(min(t, bar.total) - bar.n)
+
+    result, metrics, outputs = run_scenario(
+        scenario, out, rrd=False if args.no_rrd else None, progress=progress
+    )
+    bar.close()
+    _summary(metrics, outputs)
+    if result.outcome.error:
+        print(f"controller failed {result.outcome.error}", file=sys.stderr)
+    return 1 if result.outcome.fell or result.outcome.error else 0
+
+
+def _summary(metrics: dict, outputs) -> None:
+    o, s = metrics["outcome"], metrics["scores"]
+    rows = [
+        ("scenario", metrics["info"]["scenario"]),
+        ("wearer", metrics["info"]["wearer"]),
+        ("controller", metrics["info"]["controller"]),
+        ("simulated", f"{o['t_end']:.2f} s of {o['duration']:.2f} s"),
+        ("fell", f"at {o['t_fall']:.2f} s: {o['fall_reason']}" if o["fell"] else "no"),
+        ("x_ZMP p2p", _fmt(s["zmp_x_p2p"], "m")),
+        ("y_ZMP p2p", _fmt(s["zmp_y_p2p"], "m")),
+        ("pitch rate p2p", _fmt(s["pitch_rate_p2p"], "rad/s")),
+        ("min ZMP margin", _fmt(metrics["zmp_margin_min"], "m")),
+        ("wall time", f"{metrics['info']['wall_time_s']:.1f} s"),
+        ("metrics", str(outputs.metrics)),
+        ("log", str(outputs.rrd) if outputs.rrd else "-"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    return "-" if value is None else f"{value:.4f} {unit}"
+
+
+def _wearers(args: argparse.Namespace) -> int:
+    print(f"{'id':>3} {'mass kg':>8} {'height m':>9} {'breadth m':>10} {'system kg':>10}")
+    wearers = list(study_wearers().values()) + [nominal_wearer()]
+    for w in wearers:
+        label = w.id if w.id is not None else "nom"
+        print(
+            f"{label:>3} {w.mass:8.1f} {w.height:9.2f} {w.breadth:10.2f} {w.mass + EXO_MASS:10.1f}"
+        )
+    return 0
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -27,14 +112,38 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="coex-sim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="coex-sim",
+        description="Co-Ex exoskeleton simulation: scenarios, wearers, validation.",
+        epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run a scenario file (TOML) headless")
+    p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/stand.toml")
+    p.add_argument("--wearer", help='study wearer id (1-12) or "nominal" (overrides the file)')
+    p.add_argument("--controller", help="controller name (overrides the file)")
+    p.add_argument("--duration", type=float, help="simulated time, s (overrides the file)")
+    p.add_argument(
+        "--log",
+        help="output path of the .rrd log; the metrics go next to it as .metrics.json "
+        "(default: out/<scenario>_w<wearer>)",
+    )
+    p.add_argument("--no-rrd", action="store_true", help="write only the metrics")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run)
+
+    p = sub.add_parser("wearers", help="list the study wearers and total system masses")
+    p.set_defaults(run=_wearers)
+
     p = sub.add_parser("validate", help="check kinematics and dynamics against MuJoCo")
     p.add_argument("--model", type=Path, default=MODELS / "coex.xml", help="MJCF file")
     p.add_argument("--states", type=int, default=200, help="number of random states")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tol", type=float, default=1e-9, help="largest relative error allowed")
     p.set_defaults(run=_validate)
+
     args = parser.parse_args(argv)
     return args.run(args)
 

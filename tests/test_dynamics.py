@@ -278,3 +278,15 @@ def test_centroidal_Adot_v_is_the_derivative_of_A_G_along_v(case: Case) -> None:
         _, Adot_v = dynamics.centroidal_map(case.ours, q, v)
         worst.add(Adot_v, (Ap - Am) @ v / (2 * FD_EPS), case.label(i))
     worst.check()
+
+
+def test_generalized_gravity_equals_mne_G(case: Case) -> None:
+    """dynamics.generalized_gravity(q) is the MNE's G (same recursion, no velocity terms)."""
+    worst = Worst("generalized_gravity vs mne G", 1e-14)
+    for i, (q, v, _) in enumerate(case.states[:50]):
+        worst.add(
+            dynamics.generalized_gravity(case.ours, q),
+            dynamics.mne(case.ours, q, v)[1],
+            case.label(i),
+        )
+    worst.check()

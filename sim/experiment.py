@@ -1,0 +1,119 @@
+"""One scenario, one run: build the world and the controller, run, write metrics and log.
+
+The controller gets a model of its own, built for ``controller.model_wearer`` (the
+simulated wearer, the nominal one, or another study wearer): model uncertainty is a
+choice of the scenario, never an accident of sharing objects with the simulator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from coex_ctrl.interface import Controller
+from coex_ctrl.joint_pd import JointPDController
+from coex_ctrl.model import RobotModel
+from sim.log import write_rrd
+from sim.metrics import compute_metrics, write_metrics
+from sim.runner import RunConfig, RunResult, run
+from sim.scenario import Scenario
+from sim.sensors import SensorConfig
+from sim.subjects import Wearer, coupled_spec, nominal_wearer, study_wearer
+from sim.world import World, WorldConfig, build_world, standing_pose
+
+__all__ = ["Outputs", "build_controller", "resolve_wearer", "run_scenario"]
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Where a run's files went (None when not written)."""
+
+    metrics: Path
+    rrd: Path | None
+
+
+def resolve_wearer(spec: str | int, simulated: Wearer | None = None) -> Wearer:
+    """A wearer from a scenario value: a study id, "nominal", or "simulated"."""
+    if spec == "simulated":
+        if simulated is None:
+            raise ValueError('"simulated" names the simulated wearer, which is not given here')
+        return simulated
+    if spec == "nominal":
+        return nominal_wearer()
+    return study_wearer(int(spec))
+
+
+def controller_model(scenario: Scenario, simulated: Wearer) -> RobotModel:
+    """The controller's own rigid-body model of the exo and its (assumed) wearer."""
+    wearer = resolve_wearer(scenario.controller.model_wearer, simulated)
+    return RobotModel.from_mujoco(coupled_spec(wearer).compile())
+
+
+def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
+    """The controller named by the scenario, built on ``model``."""
+    c = scenario.controller
+    if c.name == "pd":
+        q_ref = standing_pose(model, scenario.stance.knee)[7:]
+        return JointPDController(model, q_ref, kp=c.kp, kd=c.kd)
+    raise ValueError(f"unknown controller {c.name!r}")
+
+
+def make_world(scenario: Scenario) -> World:
+    """The simulated world for the scenario's wearer, reset to the standing pose."""
+    world = build_world(
+        resolve_wearer(scenario.wearer),
+        WorldConfig(floor_friction=scenario.world.floor_friction, timestep=scenario.world.timestep),
+    )
+    world.reset(standing_pose(world.robot, scenario.stance.knee))
+    return world
+
+
+def run_config(scenario: Scenario) -> RunConfig:
+    return RunConfig(
+        duration=scenario.duration,
+        control_rate_hz=scenario.control.rate_hz,
+        record_rate_hz=scenario.log.rate_hz,
+        fall_height=scenario.fall_height,
+        sensors=SensorConfig(**asdict(scenario.sensors)),
+    )
+
+
+def run_scenario(
+    scenario: Scenario,
+    out: Path,
+    rrd: bool | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> tuple[RunResult, dict, Outputs]:
+    """Run a scenario and write ``<out>.metrics.json`` and (if logging) ``<out>.rrd``.
+
+    Args:
+        out: output path without suffix (a ``.rrd`` suffix is accepted and dropped).
+        rrd: override the scenario's ``log.rrd``.
+
+    Returns:
+        The run result, the metrics dict and the written paths. A controller exception
+        does not raise: it is in the metrics' outcome, and the files are still written.
+    """
+    out = Path(out)
+    if out.suffix == ".rrd":
+        out = out.with_suffix("")
+    world = make_world(scenario)
+    controller = build_controller(scenario, controller_model(scenario, world.wearer))
+    result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
+    info = {
+        "scenario": scenario.name,
+        "wearer": scenario.wearer,
+        "controller": scenario.controller.name,
+        "controller_model_wearer": scenario.controller.model_wearer,
+        "system_mass_kg": world.robot.total_mass,
+        "wall_time_s": result.wall_time,
+    }
+    metrics = compute_metrics(result.trace, result.outcome, info)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_rrd_now = scenario.log.rrd if rrd is None else rrd
+    rrd_path = (
+        write_rrd(out.with_suffix(".rrd"), result.trace, world.model) if write_rrd_now else None
+    )
+    metrics_path = write_metrics(out.with_suffix(".metrics.json"), metrics)
+    return result, metrics, Outputs(metrics_path, rrd_path)

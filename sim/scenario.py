@@ -1,0 +1,244 @@
+"""Scenario files: TOML in, a validated :class:`Scenario` out, or one clear error.
+
+A scenario says who walks (the wearer), with which controller, for how long, with which
+pushes, sensors and logs. Every key is checked on load: an unknown key, a wrong type or an
+out-of-range value raises :class:`ScenarioError` whose message names the file, the key and
+what was expected. Nothing is run or written before the whole file is valid.
+
+The schema is the dataclasses below; each field's metadata gives its unit and range.
+Example (``scenarios/stand.toml``)::
+
+    name = "stand"
+    duration = 10.0          # s
+    wearer = 2               # a study wearer id (models/wearers.toml), or "nominal"
+
+    [controller]
+    name = "pd"
+    model_wearer = "nominal" # the controller's own model: "simulated", "nominal" or an id
+
+    [log]
+    rrd = true
+    rate_hz = 100.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sim.disturbances import PAPER_PUSHES, Push
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message is one line naming file and key."""
+
+
+def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None, **kw: Any):
+    """A field with its help text and inclusive range."""
+    meta = {"help": help, "min": lo, "max": hi} | kw
+    if isinstance(default, list | dict):
+        return field(default_factory=lambda: type(default)(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    name: str = _f("pd", "controller name", choices=("pd",))
+    model_wearer: str | int = _f(
+        "simulated", 'wearer of the controller\'s model: "simulated", "nominal" or a study id'
+    )
+    kp: float = _f(3000.0, "joint PD stiffness, N m/rad", 0.0, 1e5)
+    kd: float = _f(100.0, "joint PD damping, N m s/rad", 0.0, 1e4)
+
+
+@dataclass(frozen=True)
+class WorldSection:
+    floor_friction: float = _f(1.0, "Coulomb friction of sole on floor", 0.05, 3.0)
+    timestep: float = _f(0.001, "physics timestep, s", 1e-4, 5e-3)
+
+
+@dataclass(frozen=True)
+class ControlSection:
+    rate_hz: float = _f(1000.0, "controller ticks per second", 50.0, 10000.0)
+
+
+@dataclass(frozen=True)
+class SensorsSection:
+    contact_threshold: float = _f(10.0, "normal force for contact, N", 0.0, 1000.0)
+    noise_q: float = _f(0.0, "joint angle noise SD, rad", 0.0, 0.1)
+    noise_v: float = _f(0.0, "velocity noise SD, m/s or rad/s", 0.0, 1.0)
+    noise_force: float = _f(0.0, "foot force noise SD, N", 0.0, 100.0)
+    delay_ticks: int = _f(0, "sensor delay, control ticks", 0, 100)
+    seed: int = _f(0, "noise seed", 0, 2**31 - 1)
+
+
+@dataclass(frozen=True)
+class LogSection:
+    rrd: bool = _f(True, "write a Rerun .rrd log")
+    rate_hz: float = _f(
+        100.0, "recorded samples per second (100 Hz for the paper's scores)", 100.0, 1000.0
+    )
+
+
+@dataclass(frozen=True)
+class StanceSection:
+    knee: float = _f(0.10, "knee flexion of the initial standing pose, rad", 0.0, 0.8)
+
+
+@dataclass(frozen=True)
+class PushSection:
+    force: list[float] = _f([0.0, 0.0, 0.0], "peak force, world axes, N", length=3)
+    start: float = _f(0.0, "start time, s", 0.0, 1e4)
+    duration: float = _f(0.05, "pulse length, s", 1e-4, 10.0)
+    edge: float = _f(0.01, "first-order lag time constant of the edges, s", 0.0, 1.0)
+    body: str = _f("pelvis", "body pushed (at its CoM)")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (see the module docstring)."""
+
+    name: str = _f("", "scenario name (default: the file name)")
+    description: str = _f("", "free text")
+    duration: float = _f(10.0, "simulated time, s", 0.01, 3600.0)
+    wearer: str | int = _f(2, 'study wearer id or "nominal"')
+    fall_height: float = _f(0.5, "a fall when the pelvis drops below, m", 0.0, 2.0)
+    push_schedule: str = _f("none", "ready-made pushes", choices=("none", "paper"))
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    world: WorldSection = field(default_factory=WorldSection)
+    control: ControlSection = field(default_factory=ControlSection)
+    sensors: SensorsSection = field(default_factory=SensorsSection)
+    log: LogSection = field(default_factory=LogSection)
+    stance: StanceSection = field(default_factory=StanceSection)
+    pushes: list[PushSection] = field(default_factory=list, metadata={"help": "extra pushes"})
+
+    def all_pushes(self) -> list[Push]:
+        """The schedule's pushes followed by the listed ones."""
+        schedule = list(PAPER_PUSHES) if self.push_schedule == "paper" else []
+        return schedule + [
+            Push(p.body, tuple(p.force), p.start, p.duration, p.edge) for p in self.pushes
+        ]
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with top-level fields changed (the CLI's --wearer, --duration...)."""
+        return parse_scenario(dataclasses.asdict(self) | changes, self.name or "scenario")
+
+
+def _type_name(tp: Any) -> str:
+    if typing.get_origin(tp) in (types.UnionType, typing.Union):
+        return " or ".join(_type_name(t) for t in typing.get_args(tp))
+    if typing.get_origin(tp) is list:
+        return f"a list of {_type_name(typing.get_args(tp)[0])}"
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(
+        tp, f"a table [{getattr(tp, '__name__', tp)}]"
+    )
+
+
+def _check_scalar(tp: Any, value: Any) -> bool:
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is float:
+        return (
+            isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        )
+    if tp is str:
+        return isinstance(value, str)
+    return False
+
+
+def _convert(tp: Any, value: Any, key: str, meta: dict) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+        return _build(tp, value, key)
+    if origin is list:
+        (item,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+        if meta.get("length") is not None and len(value) != meta["length"]:
+            raise ScenarioError(f"{key}: expected {meta['length']} values, got {len(value)}")
+        return [_convert(item, v, f"{key}[{k}]", {}) for k, v in enumerate(value)]
+    options = typing.get_args(tp) if origin in (types.UnionType, typing.Union) else (tp,)
+    if not any(_check_scalar(t, value) for t in options):
+        raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+    lo, hi = meta.get("min"), meta.get("max")
+    if (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and ((lo is not None and value < lo) or (hi is not None and value > hi))
+    ):
+        raise ScenarioError(f"{key}: expected a value in [{lo:g}, {hi:g}], got {value!r}")
+    if meta.get("choices") and value not in meta["choices"]:
+        raise ScenarioError(f"{key}: expected one of {list(meta['choices'])}, got {value!r}")
+    return float(value) if tp is float else value
+
+
+def _build(cls: type, data: dict, where: str) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        key = unknown[0] if cls is Scenario else f"{where}.{unknown[0]}"
+        raise ScenarioError(f"unknown key {key!r}; expected one of {sorted(fields)}")
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for name, value in data.items():
+        key = name if cls is Scenario else f"{where}.{name}"
+        values[name] = _convert(hints[name], value, key, dict(fields[name].metadata))
+    return cls(**values)
+
+
+def _check_references(s: Scenario) -> None:
+    """Cross-field checks: wearer ids exist, pushes fit in the run."""
+    from sim.subjects import study_wearers
+
+    ids = sorted(study_wearers())
+    for key, value in (
+        ("wearer", s.wearer),
+        ("controller.model_wearer", s.controller.model_wearer),
+    ):
+        allowed = ("nominal", "simulated") if key.startswith("controller") else ("nominal",)
+        if isinstance(value, str) and value not in allowed:
+            raise ScenarioError(
+                f"{key}: expected a study wearer id {ids} or one of {list(allowed)}, got {value!r}"
+            )
+        if isinstance(value, int) and value not in ids:
+            raise ScenarioError(f"{key}: unknown wearer {value}; the study wearers are {ids}")
+
+
+def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
+    """Validate a scenario given as a dict (a parsed TOML document)."""
+    scenario = _build(Scenario, data, name)
+    if not scenario.name:
+        scenario = dataclasses.replace(scenario, name=name)
+    _check_references(scenario)
+    return scenario
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Raises:
+        ScenarioError: with a one-line message ``"<file>: <key>: <what was expected>"``.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    try:
+        return parse_scenario(data, path.stem)
+    except ScenarioError as err:
+        raise ScenarioError(f"{path}: {err}") from None

@@ -1,0 +1,74 @@
+"""Scenario files: every shipped file loads; bad files exit with status 2, one line, no output."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from sim.cli import main
+from sim.scenario import ScenarioError, load_scenario, parse_scenario
+
+SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_shipped_scenarios_are_valid(path: Path) -> None:
+    scenario = load_scenario(path)
+    assert scenario.name
+    assert scenario.duration > 0
+
+
+def test_defaults_and_paper_push_schedule() -> None:
+    s = parse_scenario({"duration": 20.0, "wearer": 12, "push_schedule": "paper"}, "x")
+    assert s.name == "x" and s.wearer == 12 and s.duration == 20.0
+    assert [p.start for p in s.all_pushes()] == [5.61, 7.41, 10.61, 12.41]
+    extra = parse_scenario({"pushes": [{"force": [0, 50, 0], "start": 3.0}]})
+    (push,) = extra.all_pushes()
+    assert push.force == (0.0, 50.0, 0.0) and push.body == "pelvis" and push.duration == 0.05
+
+
+BAD = {
+    "unknown key": ("durration = 3.0\n", "durration"),
+    "unknown nested key": ("[log]\nrrd = true\nrate = 5\n", "log.rate"),
+    "wrong type": ('duration = "ten"\n', "duration"),
+    "negative duration": ("duration = -1.0\n", "duration"),
+    "unknown wearer": ("wearer = 99\n", "wearer"),
+    "wearer word": ('wearer = "tall"\n', "wearer"),
+    "bool for a number": ("[world]\nfloor_friction = true\n", "world.floor_friction"),
+    "unknown controller": ('[controller]\nname = "magic"\n', "controller.name"),
+    "push force length": ("[[pushes]]\nforce = [1, 2]\n", "pushes[0].force"),
+    "not toml": ("duration = = 3\n", "TOML"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD), ids=list(BAD))
+def test_bad_scenario_exits_2_with_one_line_naming_file_and_key(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text, key = BAD[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=re.escape(key)):
+        load_scenario(path)
+    out = tmp_path / "out" / "run"
+    status = main(["run", str(path), "--log", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1, err
+    assert str(path) in err and key in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_command_line_override_exits_2(tmp_path: Path) -> None:
+    """--wearer with an unknown id or a word is refused before anything runs."""
+    for wearer in ("13", "tall"):
+        assert (
+            main(["run", str(SCENARIOS[0]), "--wearer", wearer, "--log", str(tmp_path / "o")]) == 2
+        )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_scenario_file_exits_2(tmp_path: Path) -> None:
+    assert main(["run", str(tmp_path / "none.toml")]) == 2
