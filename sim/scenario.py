@@ -198,8 +198,22 @@ def _build(cls: type, data: dict, where: str) -> Any:
     return cls(**values)
 
 
+def _is_multiple(a: float, b: float) -> bool:
+    return abs(a / b - round(a / b)) < 1e-9 and round(a / b) >= 1
+
+
 def _check_references(s: Scenario) -> None:
-    """Cross-field checks: wearer ids exist, pushes fit in the run."""
+    """Cross-field checks: the wearer ids exist and the rates divide each other."""
+    if not _is_multiple(1.0 / s.control.rate_hz, s.world.timestep):
+        raise ScenarioError(
+            f"control.rate_hz: the control period 1/{s.control.rate_hz:g} s must be a whole "
+            f"number of world.timestep ({s.world.timestep:g} s)"
+        )
+    if not _is_multiple(s.control.rate_hz, s.log.rate_hz) or not _is_multiple(s.log.rate_hz, 100):
+        raise ScenarioError(
+            f"log.rate_hz: expected a multiple of 100 Hz that divides control.rate_hz "
+            f"({s.control.rate_hz:g}), got {s.log.rate_hz:g}"
+        )
     from sim.subjects import study_wearers
 
     ids = sorted(study_wearers())

@@ -40,6 +40,11 @@ BAD = {
     "unknown controller": ('[controller]\nname = "magic"\n', "controller.name"),
     "push force length": ("[[pushes]]\nforce = [1, 2]\n", "pushes[0].force"),
     "not toml": ("duration = = 3\n", "TOML"),
+    "control period not whole steps": ("[control]\nrate_hz = 300.0\n", "control.rate_hz"),
+    "log rate not dividing": (
+        "[control]\nrate_hz = 500.0\n[log]\nrate_hz = 300.0\n",
+        "log.rate_hz",
+    ),
 }
 
 
