@@ -2,7 +2,8 @@
 
 Subcommands:
     run SCENARIO   run a scenario file headless; write its .rrd log and metrics JSON
-    wearers        list the twelve study wearers and their total system mass
+    wearers        list the twelve study wearers and their total system mass (--mjcf DIR
+                   also writes each coupled exo + wearer model)
     validate       check our kinematics and dynamics against MuJoCo on random states
 
 Exit status: 0 success, 1 the run fell or the controller failed (files still written),
@@ -19,7 +20,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sim.scenario import ScenarioError, load_scenario
-from sim.subjects import EXO_MASS, nominal_wearer, study_wearers
+from sim.subjects import nominal_wearer, study_wearers, system_mass, write_coupled_mjcf
 from sim.validate import validate
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
@@ -90,13 +91,16 @@ def _fmt(value: float | None, unit: str) -> str:
 
 
 def _wearers(args: argparse.Namespace) -> int:
-    print(f"{'id':>3} {'mass kg':>8} {'height m':>9} {'breadth m':>10} {'system kg':>10}")
-    wearers = list(study_wearers().values()) + [nominal_wearer()]
-    for w in wearers:
-        label = w.id if w.id is not None else "nom"
-        print(
-            f"{label:>3} {w.mass:8.1f} {w.height:9.2f} {w.breadth:10.2f} {w.mass + EXO_MASS:10.1f}"
-        )
+    header = f"{'id':>7} {'mass kg':>8} {'height m':>9} {'breadth m':>10} {'system kg':>10}"
+    print(header + ("  mjcf" if args.mjcf else ""))
+    if args.mjcf:
+        args.mjcf.mkdir(parents=True, exist_ok=True)
+    wearers = {str(k): w for k, w in study_wearers().items()} | {"nominal": nominal_wearer()}
+    for label, w in wearers.items():
+        row = f"{label:>7} {w.mass:8.1f} {w.height:9.2f} {w.breadth:10.2f} {system_mass(w):10.1f}"
+        if args.mjcf:
+            row += f"  {write_coupled_mjcf(w, args.mjcf / f'coex_wearer_{label}.xml')}"
+        print(row)
     return 0
 
 
@@ -135,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(run=_run)
 
     p = sub.add_parser("wearers", help="list the study wearers and total system masses")
+    p.add_argument(
+        "--mjcf", type=Path, help="also write each coupled exo + wearer model (MJCF) to this folder"
+    )
     p.set_defaults(run=_wearers)
 
     p = sub.add_parser("validate", help="check kinematics and dynamics against MuJoCo")

@@ -1,0 +1,69 @@
+"""Sensors: exact by default, seeded noise, whole-tick delay, the ZMP of the foot wrenches."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim.convention import v_from_qvel
+from sim.sensors import SensorConfig, Sensors, zmp_on_ground
+from sim.subjects import study_wearer
+from sim.world import build_world, standing_pose
+
+
+@pytest.fixture(scope="module")
+def settled():
+    """Wearer 2 standing, joints held by a stiff PD for 0.5 s so the feet are loaded."""
+    world = build_world(study_wearer(2))
+    q0 = standing_pose(world.robot)
+    world.reset(q0)
+    m, d = world.model, world.data
+    for _ in range(500):
+        d.ctrl[:] = 3000.0 * (q0[7:] - d.qpos[7:]) - 100.0 * d.qvel[6:] + d.qfrc_bias[6:]
+        mujoco.mj_step(m, d)
+    return world
+
+
+def _sensors(world, **cfg) -> Sensors:
+    return Sensors(world.model, world.foot_geoms, world.sole_sites, SensorConfig(**cfg))
+
+
+def test_default_sensors_are_exact(settled) -> None:
+    d = settled.data
+    state = _sensors(settled).read(d)
+    np.testing.assert_array_equal(state.q, d.qpos)
+    np.testing.assert_allclose(state.v, v_from_qvel(d.qpos, d.qvel))
+    assert state.t == d.time
+    assert all(foot.contact for foot in state.feet.values())
+
+
+def test_foot_cop_lies_under_the_foot_and_zmp_between_the_feet(settled) -> None:
+    state = _sensors(settled).read(settled.data)
+    for foot in state.feet.values():
+        assert abs(foot.cop[0]) < 0.125 and abs(foot.cop[1]) < 0.07
+        assert foot.wrench[2] > 0  # the ground pushes up
+    assert abs(state.zmp[1]) < 0.088 and state.zmp[2] == 0.0
+
+
+def test_noise_is_seeded_and_delay_is_whole_ticks(settled) -> None:
+    d = settled.data
+    a = _sensors(settled, noise_q=0.01, noise_force=5.0, seed=3).read(d)
+    b = _sensors(settled, noise_q=0.01, noise_force=5.0, seed=3).read(d)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert not np.array_equal(a.q[7:], d.qpos[7:])
+    np.testing.assert_array_equal(a.q[:7], d.qpos[:7])  # the base pose has no joint noise
+    delayed = _sensors(settled, delay_ticks=2)
+    times = []
+    for _ in range(5):
+        times.append(delayed.read(d).t)
+        mujoco.mj_step(settled.model, d)
+    t0 = times[0]
+    assert times == pytest.approx([t0, t0, t0, t0 + 0.001, t0 + 0.002])
+
+
+def test_zmp_of_a_point_force_is_its_ground_point() -> None:
+    """One vertical force at (0.1, -0.2, 0): the ZMP is that point; no force gives NaN."""
+    p, f = np.array([0.1, -0.2, 0.0]), np.array([0.0, 0.0, 500.0])
+    np.testing.assert_allclose(zmp_on_ground([f], [np.cross(p, f)]), p, atol=1e-15)
+    assert np.isnan(zmp_on_ground([np.zeros(3)], [np.zeros(3)])).all()
