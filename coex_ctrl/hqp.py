@@ -1,0 +1,318 @@
+"""A strict, lexicographic hierarchy of least-squares problems (a hierarchical QP).
+
+Each :class:`Level` holds equality tasks ``A x = b`` (in the least-squares sense) and
+inequalities ``lower <= C x <= upper``. Levels are solved in order; a level's optimum is
+the least sum of squared row residuals and inequality violations over the set where every
+higher level keeps its own optimum (Escande, Mansard and Wieber, "Hierarchical quadratic
+programming", IJRR 2014). Inequalities that cannot all hold are therefore violated as
+little as possible at their own level, and held to that violation below.
+
+Rows are normalised, as DAQP does internally: each row's residual is measured as the
+distance of ``x`` to the row's hyperplane (or half-space), ``(a_i x - b_i) / ‖a_i‖``.
+A level therefore does not depend on the units or scale of its rows; to make one task
+yield to another, put it on a lower level. Reported residuals are in the rows' own units.
+
+Two back-ends, chosen by name in :func:`solve`:
+
+* ``"daqp"``: DAQP's native hierarchy (one call, levels marked by break points, every
+  level soft; Arnström, Bemporad and Axehill 2022).
+* ``"cascade:<solver>"``: one QP per level through ``qpsolvers`` (``daqp``, ``osqp``,
+  ``proxqp``). Level k is solved in the null space of the rows the higher levels fixed,
+  ``x = x* + Z z``: their equality rows and their violated inequality rows (the optimal
+  violations are unique, so those rows' values are fixed). Their other inequality rows
+  stay as constraints, relaxed by any violation below ``FIX_TOL``.
+
+A failed solve never raises: the result carries ``status`` and the best ``x`` found
+(NaN if none).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import daqp
+import numpy as np
+import qpsolvers
+
+__all__ = ["SOLVERS", "HQPResult", "Level", "LevelResidual", "solve"]
+
+SOLVERS = ("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp")
+INF = 1e30  # DAQP's infinity
+RANK_TOL = 1e-9  # relative singular-value threshold of the null-space basis
+FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
+HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
+PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
+PROX_ITERATIONS = 4
+ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the solution
+_TIGHT = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 100000},
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+    "daqp": {"primal_tol": 1e-9},
+}
+
+
+@dataclass(frozen=True)
+class Level:
+    """One priority level: least-squares tasks ``A x = b`` and inequalities on ``C x``.
+
+    Any part may be absent. ``lower``/``upper`` may hold ``±inf`` for one-sided rows.
+    """
+
+    A: np.ndarray | None = None
+    b: np.ndarray | None = None
+    C: np.ndarray | None = None
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.A is None) != (self.b is None):
+            raise ValueError(f"level {self.name!r}: give both A and b, or neither")
+        if self.A is not None and np.shape(self.A)[0] != np.size(self.b):
+            raise ValueError(
+                f"level {self.name!r}: A has {np.shape(self.A)[0]} rows but b has "
+                f"{np.size(self.b)} entries"
+            )
+        if self.C is None and (self.lower is not None or self.upper is not None):
+            raise ValueError(f"level {self.name!r}: bounds given without C")
+        if self.C is not None:
+            m = np.shape(self.C)[0]
+            for side in ("lower", "upper"):
+                bound = getattr(self, side)
+                if bound is not None and np.size(bound) != m:
+                    raise ValueError(
+                        f"level {self.name!r}: C has {m} rows but {side} has {np.size(bound)}"
+                    )
+
+    def parts(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, b, C, lower, upper)`` as float arrays with ``n`` columns (empty when absent)."""
+        A = np.zeros((0, n)) if self.A is None else np.asarray(self.A, dtype=float)
+        b = np.zeros(0) if self.b is None else np.asarray(self.b, dtype=float).ravel()
+        C = np.zeros((0, n)) if self.C is None else np.asarray(self.C, dtype=float)
+        m = C.shape[0]
+        lower = np.full(m, -np.inf) if self.lower is None else np.asarray(self.lower, float)
+        upper = np.full(m, np.inf) if self.upper is None else np.asarray(self.upper, float)
+        for what, M in (("A", A), ("C", C)):
+            if M.shape[1] != n:
+                raise ValueError(f"level {self.name!r}: {what} has {M.shape[1]} columns, not {n}")
+        return A, b, C, lower.ravel(), upper.ravel()
+
+
+@dataclass(frozen=True)
+class LevelResidual:
+    """How well a level is met at the solution.
+
+    Attributes:
+        equality: ``‖A x - b‖`` (0 without tasks).
+        inequality: largest violation of ``lower <= C x <= upper`` (0 when all hold).
+    """
+
+    equality: float
+    inequality: float
+
+
+@dataclass(frozen=True)
+class HQPResult:
+    """The hierarchy's solution.
+
+    Attributes:
+        x: the solution (NaN when the solver returned nothing).
+        residuals: one :class:`LevelResidual` per level, in order.
+        status: ``"optimal"`` or a description of the failure.
+        solve_time: wall time of the solve, s.
+        solver: the back-end used.
+        active: per level, the indices of its inequality rows at a bound (within 1e-9).
+    """
+
+    x: np.ndarray
+    residuals: list[LevelResidual]
+    status: str
+    solve_time: float
+    solver: str
+    active: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "optimal"
+
+
+def _violation(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray) -> np.ndarray:
+    y = C @ x
+    return np.maximum(0.0, np.maximum(lower - y, y - upper))
+
+
+def _residuals(parts: list, x: np.ndarray) -> tuple[list[LevelResidual], list[np.ndarray]]:
+    residuals, active = [], []
+    for A, b, C, lower, upper in parts:
+        eq = float(np.linalg.norm(A @ x - b)) if len(b) else 0.0
+        viol = _violation(C, lower, upper, x)
+        y = C @ x
+        tol = 1e-9 * (1.0 + np.abs(y))
+        active.append(np.flatnonzero((np.abs(y - lower) <= tol) | (np.abs(y - upper) <= tol)))
+        residuals.append(LevelResidual(eq, float(viol.max()) if len(viol) else 0.0))
+    return residuals, active
+
+
+def _normalized(parts: list) -> list:
+    """Rows scaled to unit length; zero rows (constants) dropped."""
+    out = []
+    for A, b, C, lower, upper in parts:
+        na, nc = np.linalg.norm(A, axis=1), np.linalg.norm(C, axis=1)
+        ka, kc = na > ROW_TOL, nc > ROW_TOL
+        out.append(
+            (
+                A[ka] / na[ka, None],
+                b[ka] / na[ka],
+                C[kc] / nc[kc, None],
+                lower[kc] / nc[kc],
+                upper[kc] / nc[kc],
+            )
+        )
+    return out
+
+
+def _solve_daqp_native(parts: list, n: int) -> tuple[np.ndarray, str]:
+    """All levels in one DAQP call; a leading empty level makes every level soft."""
+    rows, lo, hi, sense, breaks = [], [], [], [], [0]
+    for A, b, C, lower, upper in parts:
+        rows += [A, C]
+        lo += [b, np.maximum(lower, -INF)]
+        hi += [b, np.minimum(upper, INF)]
+        sense += [np.full(len(b), 5), np.zeros(len(lower))]
+        breaks.append(breaks[-1] + len(b) + len(lower))
+    x, _, exitflag, _ = daqp.solve(
+        np.eye(n),
+        np.zeros(n),
+        np.vstack(rows),
+        np.concatenate(hi),
+        np.concatenate(lo),
+        np.concatenate(sense).astype(np.int32),
+        break_points=np.array(breaks, dtype=np.int32),
+        primal_tol=1e-9,
+    )
+    if exitflag in (1, 2):  # 1: optimal, 2: optimal with soft constraints relaxed
+        return np.asarray(x, dtype=float), "optimal"
+    return np.full(n, np.nan), f"daqp exit flag {exitflag}"
+
+
+def _null_space(M: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (columns) of the null space of M."""
+    if M.shape[0] == 0:
+        return np.eye(M.shape[1])
+    _, sv, Vt = np.linalg.svd(M)
+    rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
+    return Vt[rank:].T
+
+
+def _one_sided(M: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    """Rows ``G z <= h`` for ``lower <= y + M z <= upper`` (infinite sides dropped)."""
+    hi, lo = np.isfinite(upper), np.isfinite(lower)
+    return np.vstack((M[hi], -M[lo])), np.concatenate((upper[hi] - y[hi], y[lo] - lower[lo]))
+
+
+def _proximal_qp(
+    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, r: int, solver: str
+) -> np.ndarray | None:
+    """The first ``r`` variables of a minimiser of a convex QP whose Hessian may be singular.
+
+    Proximal point iterations ``z+ = argmin ½ yᵀ P y + qᵀ y + ½ ρ ‖z - z_j‖²`` make every
+    QP strictly convex and converge to an exact minimiser (the one nearest the start
+    where the cost is flat), at a rate ρ / (σ² + ρ) per iteration on the cost's
+    directions; with unit rows σ² is of order one. DAQP needs this (it wants a positive
+    definite Hessian); OSQP and ProxQP take the singular QP as it is, in one solve.
+    """
+    rho, iterations = (PROX_RHO, PROX_ITERATIONS) if solver == "daqp" else (0.0, 1)
+    P_rho = P.copy()
+    P_rho[np.arange(r), np.arange(r)] += rho
+    z = np.zeros(r)
+    for _ in range(iterations):
+        q_rho = q.copy()
+        q_rho[:r] -= rho * z
+        problem = qpsolvers.Problem(P_rho, q_rho, G if len(h) else None, h if len(h) else None)
+        solution = qpsolvers.solve_problem(problem, solver=solver, **_TIGHT[solver])
+        if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
+            return None
+        step = solution.x[:r] - z
+        z = solution.x[:r]
+        if np.linalg.norm(step) <= 1e-12 * (1.0 + np.linalg.norm(z)):
+            break
+    return z
+
+
+def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
+    """One QP per level in the null space of the rows fixed above (module docstring).
+
+    Level k in the variables (z, w), x = x* + Z z and w the violations of its m rows:
+    minimise ½‖A Z z - (b - A x*)‖² + ½‖w‖² subject to ``lower - w <= C x <= upper + w``
+    and the satisfied inequality rows of the levels above.
+    """
+    x = np.zeros(n)
+    Z = np.eye(n)
+    held = (np.zeros((0, n)), np.zeros(0), np.zeros(0))
+    for k, (A, b, C, lower, upper) in enumerate(parts):
+        r, m = Z.shape[1], len(lower)
+        if r == 0:
+            break
+        AZ = A @ Z
+        P = np.zeros((r + m, r + m))
+        P[:r, :r] = AZ.T @ AZ
+        P[r:, r:] = np.eye(m)
+        q = np.concatenate((-AZ.T @ (b - A @ x), np.zeros(m)))
+        G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
+        slack = np.vstack((np.eye(m)[np.isfinite(upper)], np.eye(m)[np.isfinite(lower)]))
+        G_held, h_held = _one_sided(held[0] @ Z, held[0] @ x, held[1], held[2])
+        G = np.vstack((np.hstack((G_own, -slack)), np.hstack((G_held, np.zeros((len(h_held), m))))))
+        h = np.concatenate((h_own, h_held))
+        z = _proximal_qp(P, q, G, h, r, solver)
+        if z is None:
+            return x, f"cascade:{solver} failed at level {k}"
+        x = x + Z @ z
+        # Fix what this level decided: its equality rows and its violated rows (their
+        # optimal violations are unique); keep its satisfied rows as inequalities.
+        viol = _violation(C, lower, upper, x)
+        violated = viol > FIX_TOL
+        fixed = np.vstack((A, C[violated]))
+        if len(fixed):
+            Z = Z @ _null_space(fixed @ Z)
+        keep = ~violated
+        slack = viol[keep] + HOLD_TOL
+        held = (
+            np.vstack((held[0], C[keep])),
+            np.concatenate((held[1], lower[keep] - slack)),
+            np.concatenate((held[2], upper[keep] + slack)),
+        )
+    return x, "optimal"
+
+
+def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
+    """Solve the hierarchy ``levels`` (highest priority first).
+
+    Args:
+        levels: at least one level; all matrices have the same number of columns.
+        solver: one of :data:`SOLVERS`.
+
+    Returns:
+        The solution, per-level residuals, status and solve time. Never raises on an
+        infeasible or failed solve; raises ValueError only on malformed input.
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; expected one of {list(SOLVERS)}")
+    if not levels:
+        raise ValueError("solve needs at least one level")
+    n = next((np.shape(M)[1] for lv in levels for M in (lv.A, lv.C) if M is not None), None)
+    if n is None:
+        raise ValueError("no level has a matrix: the number of variables is unknown")
+    parts = [level.parts(n) for level in levels]
+    t0 = time.perf_counter()
+    try:
+        unit = _normalized(parts)
+        if solver == "daqp":
+            x, status = _solve_daqp_native(unit, n)
+        else:
+            x, status = _solve_cascade(unit, n, solver.split(":", 1)[1])
+    except (ValueError, np.linalg.LinAlgError, qpsolvers.SolverError) as err:
+        x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
+    elapsed = time.perf_counter() - t0
+    residuals, active = _residuals(parts, x)
+    return HQPResult(x, residuals, status, elapsed, solver, active)
