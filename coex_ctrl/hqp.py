@@ -39,7 +39,7 @@ __all__ = ["SOLVERS", "HQPResult", "Level", "LevelResidual", "solve"]
 
 SOLVERS = ("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp")
 INF = 1e30  # DAQP's infinity
-RANK_TOL = 1e-9  # relative singular-value threshold of the null-space basis
+RANK_TOL = 1e-6  # relative singular-value threshold of the null-space basis
 FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
 PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
@@ -172,10 +172,27 @@ def _normalized(parts: list) -> list:
     return out
 
 
+def _without_fixed_rows(parts: list, n: int) -> list:
+    """Drop equality rows that the equality rows of higher levels already determine.
+
+    Such a row's residual cannot change below its level (for example a torso yaw row
+    when both feet are held flat). DAQP's hierarchy stops with "no freedom" on them;
+    dropping them changes no level's optimum. Inequality rows are kept.
+    """
+    Z = np.eye(n)
+    out = []
+    for A, b, C, lower, upper in parts:
+        keep = np.linalg.norm(A @ Z, axis=1) > RANK_TOL if Z.shape[1] else np.zeros(len(b), bool)
+        out.append((A[keep], b[keep], C, lower, upper))
+        if len(b) and Z.shape[1]:
+            Z = Z @ _null_space(A @ Z)
+    return out
+
+
 def _solve_daqp_native(parts: list, n: int) -> tuple[np.ndarray, str]:
     """All levels in one DAQP call; a leading empty level makes every level soft."""
     rows, lo, hi, sense, breaks = [], [], [], [], [0]
-    for A, b, C, lower, upper in parts:
+    for A, b, C, lower, upper in _without_fixed_rows(parts, n):
         rows += [A, C]
         lo += [b, np.maximum(lower, -INF)]
         hi += [b, np.minimum(upper, INF)]
@@ -209,6 +226,16 @@ def _one_sided(M: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarra
     """Rows ``G z <= h`` for ``lower <= y + M z <= upper`` (infinite sides dropped)."""
     hi, lo = np.isfinite(upper), np.isfinite(lower)
     return np.vstack((M[hi], -M[lo])), np.concatenate((upper[hi] - y[hi], y[lo] - lower[lo]))
+
+
+def _least_squares(M: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-norm ``argmin ‖M z - r‖`` (the minimiser the proximal iterations reach)
+    and an orthonormal basis of the null space of ``M``, from one SVD."""
+    if M.shape[0] == 0:
+        return np.zeros(M.shape[1]), np.eye(M.shape[1])
+    U, sv, Vt = np.linalg.svd(M)
+    rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
+    return Vt[:rank].T @ ((U[:, :rank].T @ r) / sv[:rank]), Vt[rank:].T
 
 
 def _proximal_qp(
@@ -245,7 +272,9 @@ def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
 
     Level k in the variables (z, w), x = x* + Z z and w the violations of its m rows:
     minimise ½‖A Z z - (b - A x*)‖² + ½‖w‖² subject to ``lower - w <= C x <= upper + w``
-    and the satisfied inequality rows of the levels above.
+    and the satisfied inequality rows of the levels above. When the minimum-norm
+    least-squares step already satisfies every inequality, it is that QP's solution
+    (the one the proximal iterations converge to) and no QP is solved.
     """
     x = np.zeros(n)
     Z = np.eye(n)
@@ -255,26 +284,29 @@ def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
         if r == 0:
             break
         AZ = A @ Z
-        P = np.zeros((r + m, r + m))
-        P[:r, :r] = AZ.T @ AZ
-        P[r:, r:] = np.eye(m)
-        q = np.concatenate((-AZ.T @ (b - A @ x), np.zeros(m)))
+        residual = b - A @ x
+        z, N = _least_squares(AZ, residual)
         G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
-        slack = np.vstack((np.eye(m)[np.isfinite(upper)], np.eye(m)[np.isfinite(lower)]))
         G_held, h_held = _one_sided(held[0] @ Z, held[0] @ x, held[1], held[2])
-        G = np.vstack((np.hstack((G_own, -slack)), np.hstack((G_held, np.zeros((len(h_held), m))))))
-        h = np.concatenate((h_own, h_held))
-        z = _proximal_qp(P, q, G, h, r, solver)
-        if z is None:
-            return x, f"cascade:{solver} failed at level {k}"
+        if not (np.all(G_own @ z <= h_own) and np.all(G_held @ z <= h_held)):
+            # The least-squares step breaks an inequality: solve the level's QP.
+            P = np.zeros((r + m, r + m))
+            P[:r, :r] = AZ.T @ AZ
+            P[r:, r:] = np.eye(m)
+            q = np.concatenate((-AZ.T @ residual, np.zeros(m)))
+            slack = np.vstack((np.eye(m)[np.isfinite(upper)], np.eye(m)[np.isfinite(lower)]))
+            G = np.vstack(
+                (np.hstack((G_own, -slack)), np.hstack((G_held, np.zeros((len(h_held), m)))))
+            )
+            z = _proximal_qp(P, q, G, np.concatenate((h_own, h_held)), r, solver)
+            if z is None:
+                return x, f"cascade:{solver} failed at level {k}"
         x = x + Z @ z
         # Fix what this level decided: its equality rows and its violated rows (their
         # optimal violations are unique); keep its satisfied rows as inequalities.
         viol = _violation(C, lower, upper, x)
         violated = viol > FIX_TOL
-        fixed = np.vstack((A, C[violated]))
-        if len(fixed):
-            Z = Z @ _null_space(fixed @ Z)
+        Z = Z @ _null_space(np.vstack((A, C[violated])) @ Z) if violated.any() else Z @ N
         keep = ~violated
         slack = viol[keep] + HOLD_TOL
         held = (

@@ -24,6 +24,7 @@ __all__ = [
     "plucker_inverse",
     "quat_to_rot",
     "rotation_about",
+    "rotation_log",
     "skew",
     "spatial_inertia",
 ]
@@ -54,6 +55,24 @@ def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     """
     K = skew(axis)
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector ``θ u`` (rad) of a rotation matrix: ``rotation_about(u, θ) == R``.
+
+    Accurate near 0 and near π (where the axis is taken from the symmetric part).
+    """
+    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * w  # sin θ ≈ θ
+    if np.pi - angle < 1e-4:
+        B = (R + np.eye(3)) / 2.0  # u uᵀ near θ = π
+        u = B[np.argmax(np.diag(B))]
+        u = u / np.linalg.norm(u)
+        return angle * (u if u @ w >= 0 else -u)
+    return angle / (2.0 * np.sin(angle)) * w
 
 
 def quat_to_rot(quat: np.ndarray) -> np.ndarray:

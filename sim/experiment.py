@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from coex_ctrl.controller import BalanceConfig, BalanceController
 from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
@@ -53,9 +54,22 @@ def controller_model(scenario: Scenario, simulated: Wearer) -> RobotModel:
 def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
     """The controller named by the scenario, built on ``model``."""
     c = scenario.controller
+    q_ref = standing_pose(model, scenario.stance.knee)[7:]
     if c.name == "pd":
-        q_ref = standing_pose(model, scenario.stance.knee)[7:]
         return JointPDController(model, q_ref, kp=c.kp, kd=c.kd)
+    if c.name == "balance":
+        config = BalanceConfig(
+            kp_com=c.kp_com,
+            kd_com=c.kd_com,
+            kp_torso=c.kp_torso,
+            kd_torso=c.kd_torso,
+            kp_posture=c.kp_posture,
+            kd_posture=c.kd_posture,
+            mu=c.mu,
+            solver=c.solver,
+            dt=1.0 / scenario.control.rate_hz,
+        )
+        return BalanceController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")
 
 

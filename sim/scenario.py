@@ -51,12 +51,24 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
 
 @dataclass(frozen=True)
 class ControllerSection:
-    name: str = _f("pd", "controller name", choices=("pd",))
+    name: str = _f("pd", "controller name", choices=("pd", "balance"))
     model_wearer: str | int = _f(
         "simulated", 'wearer of the controller\'s model: "simulated", "nominal" or a study id'
     )
-    kp: float = _f(3000.0, "joint PD stiffness, N m/rad", 0.0, 1e5)
-    kd: float = _f(100.0, "joint PD damping, N m s/rad", 0.0, 1e4)
+    kp: float = _f(3000.0, "pd: joint stiffness, N m/rad", 0.0, 1e5)
+    kd: float = _f(100.0, "pd: joint damping, N m s/rad", 0.0, 1e4)
+    solver: str = _f(
+        "cascade:daqp",
+        "balance: HQP back-end",
+        choices=("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp"),
+    )
+    kp_com: float = _f(100.0, "balance: CoM stiffness, 1/s^2", 0.0, 1e4)
+    kd_com: float = _f(20.0, "balance: CoM damping, 1/s", 0.0, 1e3)
+    kp_torso: float = _f(100.0, "balance: torso orientation stiffness, 1/s^2", 0.0, 1e4)
+    kd_torso: float = _f(20.0, "balance: torso orientation damping, 1/s", 0.0, 1e3)
+    kp_posture: float = _f(25.0, "balance: joint posture stiffness, 1/s^2", 0.0, 1e4)
+    kd_posture: float = _f(10.0, "balance: joint posture damping, 1/s", 0.0, 1e3)
+    mu: float = _f(0.7, "balance: friction coefficient the controller assumes", 0.05, 3.0)
 
 
 @dataclass(frozen=True)

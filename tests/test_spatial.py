@@ -90,3 +90,13 @@ def test_spatial_inertia_gives_the_kinetic_energy_of_a_rigid_body() -> None:
         expected = 0.5 * m * v_com @ v_com + 0.5 * w @ I_c @ w
         assert 0.5 * twist @ I @ twist == pytest.approx(expected, rel=1e-12)
         np.testing.assert_allclose(I, I.T, atol=0)
+
+
+def test_rotation_log_inverts_rotation_about() -> None:
+    """rotation_log(rotation_about(u, θ)) == θ u for θ in (-π, π), also near 0 and near π."""
+    angles = np.concatenate((RNG.uniform(-3.1, 3.1, CASES), [0.0, 1e-9, 1e-5, np.pi - 1e-6]))
+    for angle in angles:
+        axis = RNG.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        w = spatial.rotation_log(spatial.rotation_about(axis, angle))
+        np.testing.assert_allclose(w, angle * axis, atol=1e-6 if abs(angle) > 3 else 1e-12)

@@ -1,0 +1,181 @@
+"""The standing (balance) controller: the task-priority stack in double support.
+
+Levels, highest first (level 0, physics, is :mod:`coex_ctrl.wbc`'s):
+
+1. CoM position over the feet (x and y at the midpoint of the soles in contact, z at its
+   initial height);
+2. torso (pelvis) orientation upright, heading kept;
+3. joint posture (the standing pose);
+4. contact forces near an even share of the weight.
+
+With both soles flat the pelvis can move only in the sagittal plane, so the CoM's
+lateral row and the torso's roll and yaw rows give way where physics forbids them, and
+the hierarchy says which: the CoM first. The references follow the contacts the foot
+sensors report; a foot that loses contact is ramped out of the problem.
+
+Failure handling: an infeasible or failed QP never raises. The command is then the last
+good torques blended towards contact-consistent gravity compensation
+(:class:`coex_ctrl.joint_pd.JointPDController` without PD), with the blend weight
+halving at every failed tick; failures are counted in the diagnostics
+(``qp_failed``, ``qp_status``: 0 optimal, 1 failed). A state with NaN or infinite entries
+raises :class:`SafeStopError` with the offending entries named, which ends a run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coex_ctrl import kinematics
+from coex_ctrl.contacts import FlatFootContact
+from coex_ctrl.interface import Command, State
+from coex_ctrl.joint_pd import JointPDController
+from coex_ctrl.kinematics import Kinematics
+from coex_ctrl.model import RobotModel
+from coex_ctrl.tasks import ComTask, ForceRegularizationTask, FramePoseTask, PostureTask
+from coex_ctrl.wbc import WholeBodyQP
+
+__all__ = ["BalanceConfig", "BalanceController", "SafeStopError"]
+
+FEET = ("l_sole", "r_sole")
+
+
+class SafeStopError(RuntimeError):
+    """The controller refuses to act on this state (the message says why)."""
+
+
+@dataclass(frozen=True)
+class BalanceConfig:
+    """Gains (1/s², 1/s) and options of the balance controller.
+
+    Attributes:
+        kp_com, kd_com: CoM task.
+        kp_torso, kd_torso: torso orientation task.
+        kp_posture, kd_posture: joint posture task.
+        mu: friction coefficient used by the contacts.
+        solver: HQP back-end (:data:`coex_ctrl.hqp.SOLVERS`).
+        dt: control period, s (contact ramps advance by it).
+    """
+
+    kp_com: float = 100.0
+    kd_com: float = 20.0
+    kp_torso: float = 100.0
+    kd_torso: float = 20.0
+    kp_posture: float = 25.0
+    kd_posture: float = 10.0
+    mu: float = 0.7
+    solver: str = "cascade:daqp"
+    dt: float = 0.001
+
+
+def check_state(state: State, model: RobotModel) -> None:
+    """Raise :class:`SafeStopError` naming non-finite entries of the state."""
+    for name, x in (("q", state.q), ("v", state.v)):
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            raise SafeStopError(f"state.{name} has non-finite entries at {bad.tolist()}: safe stop")
+    if len(state.q) != model.nq or len(state.v) != model.nv:
+        raise SafeStopError(
+            f"state has q of {len(state.q)} and v of {len(state.v)} entries; the model "
+            f"expects {model.nq} and {model.nv}"
+        )
+
+
+class BalanceController:
+    """Double-support balance on the task-priority stack.
+
+    Args:
+        model: the controller's model (for a nominal wearer, say).
+        q_posture: (nv - 6,) standing joint posture, rad.
+        config: gains and options.
+    """
+
+    def __init__(
+        self, model: RobotModel, q_posture: np.ndarray, config: BalanceConfig | None = None
+    ) -> None:
+        self.model = model
+        self.config = cfg = config or BalanceConfig()
+        self.contacts = {f: FlatFootContact(f, mu=cfg.mu) for f in FEET}
+        self.wbc = WholeBodyQP(model, self.contacts, frames=("torso",), solver=cfg.solver)
+        self.com = ComTask(kp=cfg.kp_com, kd=cfg.kd_com)
+        self.torso = FramePoseTask(
+            "torso",
+            kp_orientation=cfg.kp_torso,
+            kd_orientation=cfg.kd_torso,
+            mask=(False, False, False, True, True, True),
+        )
+        self.posture = PostureTask(
+            np.asarray(q_posture, dtype=float), cfg.kp_posture, cfg.kd_posture
+        )
+        self.forces = ForceRegularizationTask()
+        self.fallback = JointPDController(model, q_posture, kp=0.0, kd=0.0)
+        self.com_height: float | None = None
+        self.heading: np.ndarray | None = None
+        self.last_tau: np.ndarray | None = None
+        self.blend = 1.0
+        self.failures = 0
+
+    def _references(self, kin: Kinematics, in_contact: list[str]) -> None:
+        """CoM over the soles in contact at its first height; torso upright, heading kept."""
+        if self.com_height is None:
+            self.com_height = float(kin.com[2])
+            R = kin.rot["l_sole"]
+            yaw = np.arctan2(R[1, 0], R[0, 0])
+            c, s = np.cos(yaw), np.sin(yaw)
+            self.heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        feet = in_contact or list(FEET)
+        centre = np.mean([kin.pos[f] for f in feet], axis=0)
+        self.com.position = np.array([centre[0], centre[1], self.com_height])
+        self.torso.rotation = self.heading
+
+    def step(self, state: State) -> Command:
+        check_state(state, self.model)
+        in_contact = [f for f in FEET if state.feet[f].contact]
+        for f, c in self.contacts.items():
+            c.ramp_to(1.0 if f in in_contact else 0.0)
+            c.advance(self.config.dt)
+        kin = kinematics.compute(self.model, state.q, state.v, list(self.wbc.frames))
+        self._references(kin, in_contact)
+        self.forces.n_corners = 4 * sum(c.weight > 0 for c in self.contacts.values())
+        result = self.wbc.solve(
+            state.q,
+            state.v,
+            [
+                ("com", [self.com]),
+                ("torso", [self.torso]),
+                ("posture", [self.posture]),
+                ("forces", [self.forces]),
+            ],
+            kin=kin,
+        )
+        ok = result.hqp.ok and np.all(np.isfinite(result.tau))
+        if ok:
+            tau = result.tau
+            self.last_tau, self.blend = tau, 1.0
+        else:
+            self.failures += 1
+            tau = self._safe_torques(state, in_contact)
+        com = result.kin.com
+        diagnostics = {
+            "qp_status": 0 if ok else 1,
+            "qp_failed": self.failures,
+            "solve_time": result.timings["solve"],
+            "model_time": result.timings["model"],
+            "build_time": result.timings["build"],
+            "com_ref": self.com.position.copy(),
+            "zmp_ref": np.array([self.com.position[0], self.com.position[1], 0.0]),
+            "com_error": self.com.position - com,
+            "torso_error": self.torso.error(result.kin)[3:],
+        }
+        for name, r in zip(result.level_names, result.hqp.residuals, strict=True):
+            diagnostics[f"residual_{name}"] = r.equality
+        return Command(tau, diagnostics)
+
+    def _safe_torques(self, state: State, in_contact: list[str]) -> np.ndarray:
+        """Last good torques blended towards gravity compensation, half-way per failure."""
+        tau_g, _ = self.fallback.gravity_torques(state.q, in_contact)
+        if self.last_tau is None:
+            return tau_g
+        self.blend *= 0.5
+        return self.blend * self.last_tau + (1.0 - self.blend) * tau_g

@@ -1,0 +1,206 @@
+"""Tasks of the whole-body QP: each gives equality rows ``A x = b`` in ``x = [v̇; f]``.
+
+``v̇`` (nv) is the generalized acceleration (base part in the base frame, see
+:mod:`coex_ctrl.kinematics`), ``f`` the stacked contact forces (N, world axes). A motion
+task asks for a desired acceleration from a PD on its error plus a feed-forward,
+
+    a_des = a_ref + K_p e + K_d (ẋ_ref - ẋ),      rows:  J v̇ = a_des - J̇ v,
+
+with the Jacobian ``J`` and bias ``J̇ v`` of Table I. Gains are per task, in SI units:
+stiffness ``kp`` in 1/s² and damping ``kd`` in 1/s (an acceleration per metre or radian
+of error and per m/s or rad/s of velocity error): a critically damped task has
+``kd = 2 sqrt(kp)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coex_ctrl.kinematics import Kinematics
+from coex_ctrl.model import RobotModel
+from coex_ctrl.spatial import rotation_log
+
+__all__ = [
+    "ComTask",
+    "ForceRegularizationTask",
+    "FramePoseTask",
+    "MomentumRateTask",
+    "PostureTask",
+    "TaskContext",
+]
+
+
+@dataclass(frozen=True)
+class TaskContext:
+    """What the tasks read at one tick.
+
+    Attributes:
+        model, q, v: the robot and its state.
+        kin: Table I kinematics of the task frames and the CoM.
+        n_forces: number of force variables after ``v̇`` in ``x``.
+        centroidal: ``(A_G, Ȧ_G v)`` when a momentum task needs it, else None.
+    """
+
+    model: RobotModel
+    q: np.ndarray
+    v: np.ndarray
+    kin: Kinematics
+    n_forces: int
+    centroidal: tuple[np.ndarray, np.ndarray] | None = None
+
+    def motion_rows(self, J: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``[J 0] x = rhs``: rows acting on ``v̇`` only."""
+        return np.hstack((J, np.zeros((J.shape[0], self.n_forces)))), rhs
+
+
+def _mask(mask: tuple[bool, ...] | None, size: int) -> np.ndarray:
+    m = np.ones(size, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    if m.shape != (size,):
+        raise ValueError(f"mask must have {size} entries; got {m.shape}")
+    return m
+
+
+@dataclass
+class FramePoseTask:
+    """Pose of a frame: position and orientation, world-aligned, with per-axis masks.
+
+    Attributes:
+        frame: frame name.
+        kp_position (1/s²), kd_position (1/s): gains on the position error (m).
+        kp_orientation (1/s²), kd_orientation (1/s): gains on the orientation error, the
+            rotation vector of ``R_ref Rᵀ`` (rad, world axes).
+        mask: 6 booleans selecting rows of ``[x, y, z, roll, pitch, yaw]`` (world axes);
+            4 joints per leg cannot do all 6, so a task may keep only what matters.
+        position, rotation: reference pose (m; rotation world <- frame).
+        velocity, acceleration: reference twist and its rate ``[linear; angular]``.
+    """
+
+    frame: str
+    kp_position: float = 100.0
+    kd_position: float = 20.0
+    kp_orientation: float = 100.0
+    kd_orientation: float = 20.0
+    mask: tuple[bool, ...] | None = None
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+    def error(self, kin: Kinematics) -> np.ndarray:
+        """(6,) pose error ``[p_ref - p; log(R_ref Rᵀ)]``, m and rad, world axes."""
+        return np.concatenate(
+            (
+                self.position - kin.pos[self.frame],
+                rotation_log(self.rotation @ kin.rot[self.frame].T),
+            )
+        )
+
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        J = ctx.kin.J[self.frame]
+        e = self.error(ctx.kin)
+        twist = J @ ctx.v
+        kp = np.repeat([self.kp_position, self.kp_orientation], 3)
+        kd = np.repeat([self.kd_position, self.kd_orientation], 3)
+        a_des = self.acceleration + kp * e + kd * (self.velocity - twist)
+        m = _mask(self.mask, 6)
+        return ctx.motion_rows(J[m], (a_des - ctx.kin.Jdot_v[self.frame])[m])
+
+
+@dataclass
+class ComTask:
+    """Centre of mass position (world), with a per-axis mask.
+
+    Attributes:
+        kp (1/s²), kd (1/s): gains on the CoM error (m) and its velocity error (m/s).
+        mask: 3 booleans selecting x, y, z.
+        position, velocity, acceleration: the CoM reference (m, m/s, m/s²).
+    """
+
+    kp: float = 100.0
+    kd: float = 20.0
+    mask: tuple[bool, ...] | None = None
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def error(self, kin: Kinematics) -> np.ndarray:
+        return self.position - kin.com
+
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        kin = ctx.kin
+        a_des = (
+            self.acceleration
+            + self.kp * self.error(kin)
+            + self.kd * (self.velocity - kin.J_com @ ctx.v)
+        )
+        m = _mask(self.mask, 3)
+        return ctx.motion_rows(kin.J_com[m], (a_des - kin.Jdot_v_com)[m])
+
+
+@dataclass
+class PostureTask:
+    """Joint posture: ``q̈_j = K_p (q_ref - q) - K_d q̇`` for every joint.
+
+    Attributes:
+        q_ref: (nv - 6,) joint positions, rad.
+        kp (1/s²), kd (1/s): gains.
+    """
+
+    q_ref: np.ndarray
+    kp: float = 25.0
+    kd: float = 10.0
+
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        n_j = ctx.model.nv - 6
+        J = np.hstack((np.zeros((n_j, 6)), np.eye(n_j)))
+        rhs = self.kp * (self.q_ref - ctx.q[7:]) - self.kd * ctx.v[6:]
+        return ctx.motion_rows(J, rhs)
+
+
+@dataclass
+class ForceRegularizationTask:
+    """Contact forces close to a reference (by default an even share of the weight).
+
+    ``f = f_ref`` on every force variable. As the lowest level it only picks among the
+    force distributions the higher levels leave free (the internal forces).
+
+    Attributes:
+        reference: (n_forces,) forces, N, or None for the even share of ``m g`` along
+            world z over the corners given by ``n_corners``.
+        n_corners: number of corners carrying weight, for the default reference.
+    """
+
+    reference: np.ndarray | None = None
+    n_corners: int = 8
+
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        n_f = ctx.n_forces
+        A = np.hstack((np.zeros((n_f, ctx.model.nv)), np.eye(n_f)))
+        if self.reference is not None:
+            return A, np.asarray(self.reference, dtype=float)
+        share = ctx.model.total_mass * -ctx.model.gravity[2] / max(self.n_corners, 1)
+        b = np.tile([0.0, 0.0, share], n_f // 3)
+        return A, b
+
+
+@dataclass
+class MomentumRateTask:
+    """Rate of centroidal momentum: ``A_G v̇ = ḣ_des - Ȧ_G v`` (Lee and Goswami 2012).
+
+    Attributes:
+        rate: (6,) desired ``[ṗ; L̇_G]``: linear momentum rate (N) and angular momentum
+            rate about the CoM (N m), world axes.
+        mask: 6 booleans selecting rows.
+    """
+
+    rate: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    mask: tuple[bool, ...] | None = None
+
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        if ctx.centroidal is None:
+            raise ValueError("MomentumRateTask needs the centroidal map in the TaskContext")
+        A_G, Adot_v = ctx.centroidal
+        m = _mask(self.mask, 6)
+        return ctx.motion_rows(A_G[m], (self.rate - Adot_v)[m])

@@ -1,0 +1,203 @@
+"""The whole-body formulation: physics at level 0, the tasks below, torques out.
+
+Decision variables ``x = [v̇ (nv); f (12 per active contact)]``: the generalized
+acceleration and the four corner forces of each sole in contact (N, world axes). With
+``M`` (joint armature included), ``h = C(q, v) v + G(q)`` from the MNE (Table IV) and the
+contact Jacobians of Table I, level 0 holds the physics:
+
+* floating-base rows of the equations of motion, ``M_b v̇ + h_b = J_c,bᵀ f`` (6 rows);
+* stance soles do not accelerate: ``J_s v̇ = -J̇_s v`` (6 rows per sole, world-aligned);
+* friction pyramids and normal-force bounds (:mod:`coex_ctrl.contacts`);
+* torque limits, ``-τ_max <= M_a v̇ + h_a - J_c,aᵀ f <= τ_max``;
+* joint limits as acceleration bounds: ``q̈`` such that ``q + q̇ T + ½ q̈ T²`` stays in
+  range over the horizon ``T``.
+
+Then one level per list of tasks, in priority order (feet, CoM or momentum, torso,
+posture, forces). The joint torques follow from the solution,
+``τ = M_a v̇ + h_a - J_c,aᵀ f``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from coex_ctrl import dynamics, hqp, kinematics
+from coex_ctrl.contacts import FlatFootContact
+from coex_ctrl.model import RobotModel
+from coex_ctrl.tasks import TaskContext
+
+__all__ = ["Task", "WBCResult", "WholeBodyQP"]
+
+
+class Task(Protocol):
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class WBCResult:
+    """One solve of the whole-body QP.
+
+    Attributes:
+        tau: (nv - 6,) joint torques, N m.
+        vdot: (nv,) generalized acceleration.
+        forces: sole frame name -> (4, 3) corner forces, N, world axes.
+        hqp: the hierarchy's result (status, per-level residuals, active rows).
+        level_names: the name of each level, as in ``hqp.residuals``.
+        timings: seconds spent in "model" (kinematics and dynamics), "build", "solve".
+        kin: the kinematics of the tick (reused by callers for diagnostics).
+        h: (nv,) ``C v + G``.
+    """
+
+    tau: np.ndarray
+    vdot: np.ndarray
+    forces: dict[str, np.ndarray]
+    hqp: hqp.HQPResult
+    level_names: list[str]
+    timings: dict[str, float]
+    kin: kinematics.Kinematics
+    h: np.ndarray
+
+
+class WholeBodyQP:
+    """Assembles and solves the prioritized whole-body problem every tick.
+
+    Args:
+        model: the controller's robot model.
+        contacts: sole frame name -> contact; those with weight > 0 enter the problem.
+        frames: task frames whose kinematics the tasks need (sole frames are added).
+        solver: an :data:`coex_ctrl.hqp.SOLVERS` back-end.
+        joint_limit_horizon: T of the joint-limit acceleration bounds, s.
+        with_centroidal: compute ``A_G`` and ``Ȧ_G v`` for momentum tasks.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        contacts: dict[str, FlatFootContact],
+        frames: tuple[str, ...] = ("torso",),
+        solver: str = "daqp",
+        joint_limit_horizon: float = 0.1,
+        with_centroidal: bool = False,
+    ) -> None:
+        if solver not in hqp.SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; expected one of {list(hqp.SOLVERS)}")
+        self.model = model
+        self.contacts = contacts
+        self.frames = tuple(dict.fromkeys((*contacts, *frames)))
+        for name in self.frames:
+            model.frame(name)
+        self.solver = solver
+        self.horizon = joint_limit_horizon
+        self.with_centroidal = with_centroidal
+
+    def physics_level(
+        self,
+        M: np.ndarray,
+        h: np.ndarray,
+        kin: kinematics.Kinematics,
+        q: np.ndarray,
+        v: np.ndarray,
+        active: list[str],
+    ) -> tuple[hqp.Level, np.ndarray]:
+        """Level 0 and the stacked corner-force Jacobian ``J_c`` (12 per active sole, nv)."""
+        nv, nj = self.model.nv, self.model.nv - 6
+        n_f = 12 * len(active)
+        Jc = (
+            np.vstack([self.contacts[c].force_jacobian(kin) for c in active])
+            if active
+            else np.zeros((0, nv))
+        )
+        # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
+        eq_rows = [np.hstack((M[:6], -Jc[:, :6].T))]
+        eq_rhs = [-h[:6]]
+        # Stance soles: J_s v̇ = -J̇_s v.
+        for c in active:
+            eq_rows.append(np.hstack((kin.J[c], np.zeros((6, n_f)))))
+            eq_rhs.append(-kin.Jdot_v[c])
+        # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
+        torque = np.hstack((M[6:], -Jc[:, 6:].T))
+        C_rows = [torque]
+        lower = [-self.model.tau_limit - h[6:]]
+        upper = [self.model.tau_limit - h[6:]]
+        # Joint limits over the horizon T: q + q̇ T + ½ q̈ T² within range.
+        T = self.horizon
+        q_j, qd_j = q[7:], v[6:]
+        lo_acc = 2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2
+        hi_acc = 2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2
+        C_rows.append(np.hstack((np.zeros((nj, 6)), np.eye(nj), np.zeros((nj, n_f)))))
+        lower.append(lo_acc)
+        upper.append(hi_acc)
+        # Friction pyramids and normal-force bounds.
+        for k, c in enumerate(active):
+            Cf, lf, uf = self.contacts[c].force_constraints(kin)
+            block = np.zeros((Cf.shape[0], nv + n_f))
+            block[:, nv + 12 * k : nv + 12 * (k + 1)] = Cf
+            C_rows.append(block)
+            lower.append(lf)
+            upper.append(uf)
+        level = hqp.Level(
+            np.vstack(eq_rows),
+            np.concatenate(eq_rhs),
+            np.vstack(C_rows),
+            np.concatenate(lower),
+            np.concatenate(upper),
+            name="physics",
+        )
+        return level, Jc
+
+    def solve(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        levels: list[tuple[str, list[Task]]],
+        kin: kinematics.Kinematics | None = None,
+    ) -> WBCResult:
+        """Solve physics plus ``levels`` (name, tasks) at state (q, v).
+
+        Args:
+            kin: the tick's kinematics of ``self.frames`` if the caller has it already.
+
+        Returns the torques and the solution; on a failed solve ``hqp.status`` says why
+        and ``tau`` is NaN (the controller decides what to send instead).
+        """
+        t0 = time.perf_counter()
+        model = self.model
+        if kin is None:
+            kin = kinematics.compute(model, q, v, list(self.frames))
+        M = dynamics.mass_matrix(model, q)
+        C, G = dynamics.mne(model, q, v)
+        h = C @ v + G
+        centroidal = dynamics.centroidal_map(model, q, v) if self.with_centroidal else None
+        t1 = time.perf_counter()
+        active = [name for name, c in self.contacts.items() if c.weight > 0.0]
+        level0, Jc = self.physics_level(M, h, kin, q, v, active)
+        ctx = TaskContext(model, q, v, kin, 12 * len(active), centroidal)
+        built = [level0]
+        for name, tasks in levels:
+            rows = [task.equations(ctx) for task in tasks]
+            built.append(
+                hqp.Level(
+                    np.vstack([a for a, _ in rows]), np.concatenate([b for _, b in rows]), name=name
+                )
+            )
+        t2 = time.perf_counter()
+        result = hqp.solve(built, self.solver)
+        t3 = time.perf_counter()
+        nv = model.nv
+        vdot, f = result.x[:nv], result.x[nv:]
+        tau = M[6:] @ vdot + h[6:] - Jc[:, 6:].T @ f
+        forces = {c: f[12 * k : 12 * (k + 1)].reshape(4, 3) for k, c in enumerate(active)}
+        return WBCResult(
+            tau=tau,
+            vdot=vdot,
+            forces=forces,
+            hqp=result,
+            level_names=[lv.name for lv in built],
+            timings={"model": t1 - t0, "build": t2 - t1, "solve": t3 - t2},
+            kin=kin,
+            h=h,
+        )
