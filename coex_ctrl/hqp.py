@@ -45,8 +45,18 @@ HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
 PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
 PROX_ITERATIONS = 4
 ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the solution
+# Held rows get this much more room in the QP of a solver that is accurate only to about
+# its tolerance (OSQP, ProxQP): otherwise an active held row makes them report infeasible.
+_MARGIN = {"osqp": 1e-8, "proxqp": 1e-8, "daqp": 0.0}
 _TIGHT = {
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 100000},
+    "osqp": {
+        "eps_abs": 1e-9,
+        "eps_rel": 1e-9,
+        "eps_prim_inf": 1e-12,
+        "eps_dual_inf": 1e-12,
+        "polish": True,
+        "max_iter": 100000,
+    },
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
     "daqp": {"primal_tol": 1e-9},
 }
@@ -288,8 +298,10 @@ def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
         z, N = _least_squares(AZ, residual)
         G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
         G_held, h_held = _one_sided(held[0] @ Z, held[0] @ x, held[1], held[2])
-        if not (np.all(G_own @ z <= h_own) and np.all(G_held @ z <= h_held)):
-            # The least-squares step breaks an inequality: solve the level's QP.
+        feasible = np.all(G_own @ z <= h_own + HOLD_TOL) and np.all(G_held @ z <= h_held + HOLD_TOL)
+        if not feasible and (m > 0 or np.any(AZ)):
+            # The least-squares step breaks an inequality (by more than the holding
+            # tolerance) and the level has something to choose: solve its QP.
             P = np.zeros((r + m, r + m))
             P[:r, :r] = AZ.T @ AZ
             P[r:, r:] = np.eye(m)
@@ -298,6 +310,7 @@ def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
             G = np.vstack(
                 (np.hstack((G_own, -slack)), np.hstack((G_held, np.zeros((len(h_held), m)))))
             )
+            h_held = h_held + _MARGIN[solver]  # room for a first-order solver's accuracy
             z = _proximal_qp(P, q, G, np.concatenate((h_own, h_held)), r, solver)
             if z is None:
                 return x, f"cascade:{solver} failed at level {k}"
