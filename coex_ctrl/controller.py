@@ -98,12 +98,15 @@ class BalanceController:
         self.config = cfg = config or BalanceConfig()
         self.contacts = {f: FlatFootContact(f, mu=cfg.mu) for f in FEET}
         self.wbc = WholeBodyQP(model, self.contacts, frames=("torso",), solver=cfg.solver)
-        self.com = ComTask(kp=cfg.kp_com, kd=cfg.kd_com)
+        # With both soles flat the pelvis cannot translate sideways or yaw, and rolls only
+        # at first order (docs/PROTOCOL.md): the CoM task keeps x and z, the torso task
+        # roll and pitch. Asking for the lateral CoM would drive the blocked roll mode.
+        self.com = ComTask(kp=cfg.kp_com, kd=cfg.kd_com, mask=(True, False, True))
         self.torso = FramePoseTask(
             "torso",
             kp_orientation=cfg.kp_torso,
             kd_orientation=cfg.kd_torso,
-            mask=(False, False, False, True, True, True),
+            mask=(False, False, False, True, True, False),
         )
         self.posture = PostureTask(
             np.asarray(q_posture, dtype=float), cfg.kp_posture, cfg.kd_posture

@@ -46,9 +46,14 @@ def resolve_wearer(spec: str | int, simulated: Wearer | None = None) -> Wearer:
 
 
 def controller_model(scenario: Scenario, simulated: Wearer) -> RobotModel:
-    """The controller's own rigid-body model of the exo and its (assumed) wearer."""
+    """The controller's own rigid-body model of the exo and its (assumed) wearer.
+
+    The exo's geometry is the one really fitted (adjusted to the simulated wearer's
+    height: the controller knows its own hardware); the wearer's segments are those of
+    ``controller.model_wearer``, whose mass and height may differ from the simulated one.
+    """
     wearer = resolve_wearer(scenario.controller.model_wearer, simulated)
-    return RobotModel.from_mujoco(coupled_spec(wearer).compile())
+    return RobotModel.from_mujoco(coupled_spec(wearer, exo_height=simulated.height).compile())
 
 
 def build_controller(scenario: Scenario, model: RobotModel) -> Controller:

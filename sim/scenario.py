@@ -141,7 +141,11 @@ class Scenario:
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with top-level fields changed (the CLI's --wearer, --duration...)."""
-        return parse_scenario(dataclasses.asdict(self) | changes, self.name or "scenario")
+        plain = {
+            key: dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
+            for key, value in changes.items()
+        }
+        return parse_scenario(dataclasses.asdict(self) | plain, self.name or "scenario")
 
 
 def _type_name(tp: Any) -> str:

@@ -376,13 +376,18 @@ def _add_trunk(body: mujoco.MjsBody, name: str, p: Placement) -> None:
     )  # fmt: skip
 
 
-def coupled_spec(wearer: Wearer, exo: Path = EXO_XML) -> mujoco.MjSpec:
+def coupled_spec(
+    wearer: Wearer, exo: Path = EXO_XML, exo_height: float | None = None
+) -> mujoco.MjSpec:
     """The exo adjusted to ``wearer`` with the wearer's segments welded onto it.
 
     Loads ``exo`` (``models/coex.xml``, or any file that includes it, such as
     ``models/scene.xml``) and scales the exo's thigh and shank by ``k = H / 1.80 m``
     (models/README.md, "Geometry and its scaling"), keeping the soles on z = 0 at
-    ``qpos0``. Then adds jointless bodies, each with an explicit inertial:
+    ``qpos0``. ``H`` is ``exo_height`` when given (m): the exo as it was adjusted for a
+    wearer of that height, carrying ``wearer`` (a controller's model of a nominal wearer
+    on the exo it really controls). Then adds jointless bodies, each with an explicit
+    inertial:
 
     * ``{s}_thigh_wearer`` in ``{s}_thigh`` and ``{s}_shank_wearer`` in ``{s}_shank``: CoM
       on the exo link axis at the de Leva CoM fraction of the *exo* link length (the
@@ -403,7 +408,8 @@ def coupled_spec(wearer: Wearer, exo: Path = EXO_XML) -> mujoco.MjSpec:
     """
     spec = mujoco.MjSpec.from_file(str(exo))
     spec.modelname = "coex_wearer" if wearer.id is None else f"coex_wearer_{wearer.id}"
-    thigh, shank, hip_height = _adjust_exo(spec, wearer.height / EXO_HEIGHT)
+    height = wearer.height if exo_height is None else exo_height
+    thigh, shank, hip_height = _adjust_exo(spec, height / EXO_HEIGHT)
     seg = segments(wearer)
 
     down = np.array([0.0, 0.0, -1.0])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -73,6 +74,15 @@ def test_bad_command_line_override_exits_2(tmp_path: Path) -> None:
             main(["run", str(SCENARIOS[0]), "--wearer", wearer, "--log", str(tmp_path / "o")]) == 2
         )
     assert list(tmp_path.iterdir()) == []
+
+
+def test_replace_accepts_sections_and_revalidates() -> None:
+    """Scenario.replace takes a changed section (as the CLI's --controller does) and checks it."""
+    s = load_scenario(SCENARIOS[0])
+    changed = s.replace(controller=replace(s.controller, name="balance"), duration=1.0)
+    assert changed.controller.name == "balance" and changed.duration == 1.0
+    with pytest.raises(ScenarioError, match="controller.name"):
+        s.replace(controller=replace(s.controller, name="magic"))
 
 
 def test_missing_scenario_file_exits_2(tmp_path: Path) -> None:
