@@ -34,7 +34,7 @@ from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.kinematics import Kinematics
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import ComTask, ForceRegularizationTask, FramePoseTask, PostureTask
-from coex_ctrl.wbc import WholeBodyQP
+from coex_ctrl.wbc import TaskLevel, WholeBodyQP
 
 __all__ = ["BalanceConfig", "BalanceController", "SafeStopError"]
 
@@ -53,6 +53,9 @@ class BalanceConfig:
         kp_com, kd_com: CoM task.
         kp_torso, kd_torso: torso orientation task.
         kp_posture, kd_posture: joint posture task.
+        torso_damping: damping λ of the torso level (normalised rows, rad/s²): its roll
+            row meets the roll mode that two flat soles block at second order, where an
+            undamped least squares asks for large pitch motions for a tiny roll.
         mu: friction coefficient used by the contacts.
         solver: HQP back-end (:data:`coex_ctrl.hqp.SOLVERS`).
         dt: control period, s (contact ramps advance by it).
@@ -64,6 +67,7 @@ class BalanceConfig:
     kd_torso: float = 20.0
     kp_posture: float = 25.0
     kd_posture: float = 10.0
+    torso_damping: float = 0.05
     mu: float = 0.7
     solver: str = "cascade:daqp"
     dt: float = 0.001
@@ -112,6 +116,12 @@ class BalanceController:
             np.asarray(q_posture, dtype=float), cfg.kp_posture, cfg.kd_posture
         )
         self.forces = ForceRegularizationTask()
+        self.levels = [
+            TaskLevel("com", [self.com]),
+            TaskLevel("torso", [self.torso], damping=cfg.torso_damping),
+            TaskLevel("posture", [self.posture]),
+            TaskLevel("forces", [self.forces]),
+        ]
         self.fallback = JointPDController(model, q_posture, kp=0.0, kd=0.0)
         self.com_height: float | None = None
         self.heading: np.ndarray | None = None
@@ -144,12 +154,7 @@ class BalanceController:
         result = self.wbc.solve(
             state.q,
             state.v,
-            [
-                ("com", [self.com]),
-                ("torso", [self.torso]),
-                ("posture", [self.posture]),
-                ("forces", [self.forces]),
-            ],
+            self.levels,
             kin=kin,
         )
         ok = result.hqp.ok and np.all(np.isfinite(result.tau))

@@ -39,7 +39,7 @@ __all__ = ["SOLVERS", "HQPResult", "Level", "LevelResidual", "solve"]
 
 SOLVERS = ("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp")
 INF = 1e30  # DAQP's infinity
-RANK_TOL = 1e-6  # relative singular-value threshold of the null-space basis
+RANK_TOL = 1e-4  # relative singular-value threshold of the null-space basis
 FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
 PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
@@ -67,6 +67,14 @@ class Level:
     """One priority level: least-squares tasks ``A x = b`` and inequalities on ``C x``.
 
     Any part may be absent. ``lower``/``upper`` may hold ``±inf`` for one-sided rows.
+
+    ``damping`` λ (in the units of the normalised rows, 0 by default) makes the level a
+    damped least-squares problem, ``‖A x - b‖² + λ² ‖x - x*‖²`` over the freedom the
+    higher levels leave: directions along which the level's rows are nearly singular
+    (singular value well below λ) are then not used, by this level nor by the levels
+    below. Robot tasks near a singular configuration need it (Nakamura and Hanafusa
+    1986); with λ > 0 the level's residual is no longer the least possible one. Only the
+    cascade back-ends support it.
     """
 
     A: np.ndarray | None = None
@@ -75,6 +83,7 @@ class Level:
     lower: np.ndarray | None = None
     upper: np.ndarray | None = None
     name: str = ""
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
         if (self.A is None) != (self.b is None):
@@ -238,14 +247,16 @@ def _one_sided(M: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarra
     return np.vstack((M[hi], -M[lo])), np.concatenate((upper[hi] - y[hi], y[lo] - lower[lo]))
 
 
-def _least_squares(M: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-norm ``argmin ‖M z - r‖`` (the minimiser the proximal iterations reach)
-    and an orthonormal basis of the null space of ``M``, from one SVD."""
+def _least_squares(M: np.ndarray, r: np.ndarray, damping: float) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-norm ``argmin ‖M z - r‖² + λ² ‖z‖²`` (the minimiser the proximal iterations
+    reach when λ = 0) and an orthonormal basis of the null space of ``M``, from one SVD."""
     if M.shape[0] == 0:
         return np.zeros(M.shape[1]), np.eye(M.shape[1])
     U, sv, Vt = np.linalg.svd(M)
     rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
-    return Vt[:rank].T @ ((U[:, :rank].T @ r) / sv[:rank]), Vt[rank:].T
+    s = sv[:rank]
+    gain = s / (s**2 + damping**2)
+    return Vt[:rank].T @ (gain * (U[:, :rank].T @ r)), Vt[rank:].T
 
 
 def _proximal_qp(
@@ -277,7 +288,9 @@ def _proximal_qp(
     return z
 
 
-def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
+def _solve_cascade(
+    parts: list, dampings: list[float], n: int, solver: str
+) -> tuple[np.ndarray, str]:
     """One QP per level in the null space of the rows fixed above (module docstring).
 
     Level k in the variables (z, w), x = x* + Z z and w the violations of its m rows:
@@ -295,7 +308,7 @@ def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
             break
         AZ = A @ Z
         residual = b - A @ x
-        z, N = _least_squares(AZ, residual)
+        z, N = _least_squares(AZ, residual, dampings[k])
         G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
         G_held, h_held = _one_sided(held[0] @ Z, held[0] @ x, held[1], held[2])
         feasible = np.all(G_own @ z <= h_own + HOLD_TOL) and np.all(G_held @ z <= h_held + HOLD_TOL)
@@ -303,7 +316,7 @@ def _solve_cascade(parts: list, n: int, solver: str) -> tuple[np.ndarray, str]:
             # The least-squares step breaks an inequality (by more than the holding
             # tolerance) and the level has something to choose: solve its QP.
             P = np.zeros((r + m, r + m))
-            P[:r, :r] = AZ.T @ AZ
+            P[:r, :r] = AZ.T @ AZ + dampings[k] ** 2 * np.eye(r)
             P[r:, r:] = np.eye(m)
             q = np.concatenate((-AZ.T @ residual, np.zeros(m)))
             slack = np.vstack((np.eye(m)[np.isfinite(upper)], np.eye(m)[np.isfinite(lower)]))
@@ -349,13 +362,16 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     if n is None:
         raise ValueError("no level has a matrix: the number of variables is unknown")
     parts = [level.parts(n) for level in levels]
+    if solver == "daqp" and any(level.damping > 0 for level in levels):
+        raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
     t0 = time.perf_counter()
     try:
         unit = _normalized(parts)
         if solver == "daqp":
             x, status = _solve_daqp_native(unit, n)
         else:
-            x, status = _solve_cascade(unit, n, solver.split(":", 1)[1])
+            dampings = [level.damping for level in levels]
+            x, status = _solve_cascade(unit, dampings, n, solver.split(":", 1)[1])
     except (ValueError, np.linalg.LinAlgError, qpsolvers.SolverError) as err:
         x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
     elapsed = time.perf_counter() - t0

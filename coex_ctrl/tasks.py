@@ -41,6 +41,7 @@ class TaskContext:
         kin: Table I kinematics of the task frames and the CoM.
         n_forces: number of force variables after ``v̇`` in ``x``.
         centroidal: ``(A_G, Ȧ_G v)`` when a momentum task needs it, else None.
+        force_unit: newtons per unit of a force variable in ``x``.
     """
 
     model: RobotModel
@@ -49,6 +50,7 @@ class TaskContext:
     kin: Kinematics
     n_forces: int
     centroidal: tuple[np.ndarray, np.ndarray] | None = None
+    force_unit: float = 1.0
 
     def motion_rows(self, J: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``[J 0] x = rhs``: rows acting on ``v̇`` only."""
@@ -179,10 +181,9 @@ class ForceRegularizationTask:
         n_f = ctx.n_forces
         A = np.hstack((np.zeros((n_f, ctx.model.nv)), np.eye(n_f)))
         if self.reference is not None:
-            return A, np.asarray(self.reference, dtype=float)
+            return A, np.asarray(self.reference, dtype=float) / ctx.force_unit
         share = ctx.model.total_mass * -ctx.model.gravity[2] / max(self.n_corners, 1)
-        b = np.tile([0.0, 0.0, share], n_f // 3)
-        return A, b
+        return A, np.tile([0.0, 0.0, share], n_f // 3) / ctx.force_unit
 
 
 @dataclass

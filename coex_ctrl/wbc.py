@@ -1,7 +1,10 @@
 """The whole-body formulation: physics at level 0, the tasks below, torques out.
 
-Decision variables ``x = [v̇ (nv); f (12 per active contact)]``: the generalized
-acceleration and the four corner forces of each sole in contact (N, world axes). With
+Decision variables ``x = [v̇ (nv); f / F_u (12 per active contact)]``: the generalized
+acceleration and the four corner forces of each sole in contact (world axes), in units
+of ``F_u = FORCE_UNIT`` = 1 kN so that the tasks' damping acts on accelerations rather
+than on forces of hundreds of newtons (the rows are normalised, so the unit changes
+nothing else). With
 ``M`` (joint armature included), ``h = C(q, v) v + G(q)`` from the MNE (Table IV) and the
 contact Jacobians of Table I, level 0 holds the physics:
 
@@ -30,11 +33,30 @@ from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import TaskContext
 
-__all__ = ["Task", "WBCResult", "WholeBodyQP"]
+__all__ = ["FORCE_UNIT", "Task", "TaskLevel", "WBCResult", "WholeBodyQP"]
+
+FORCE_UNIT = 1000.0  # N per unit of a force variable
 
 
 class Task(Protocol):
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class TaskLevel:
+    """One priority level of tasks.
+
+    Attributes:
+        name: shown in diagnostics.
+        tasks: stacked at this level.
+        damping: λ of the level's damped least squares (:class:`coex_ctrl.hqp.Level`),
+            for tasks near a singular direction (a torso roll that two flat soles block
+            at second order); 0 for the exact least squares.
+    """
+
+    name: str
+    tasks: list[Task]
+    damping: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -111,15 +133,16 @@ class WholeBodyQP:
             if active
             else np.zeros((0, nv))
         )
+        Jf = FORCE_UNIT * Jc  # generalized force per unit force variable
         # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
-        eq_rows = [np.hstack((M[:6], -Jc[:, :6].T))]
+        eq_rows = [np.hstack((M[:6], -Jf[:, :6].T))]
         eq_rhs = [-h[:6]]
         # Stance soles: J_s v̇ = -J̇_s v.
         for c in active:
             eq_rows.append(np.hstack((kin.J[c], np.zeros((6, n_f)))))
             eq_rhs.append(-kin.Jdot_v[c])
         # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
-        torque = np.hstack((M[6:], -Jc[:, 6:].T))
+        torque = np.hstack((M[6:], -Jf[:, 6:].T))
         C_rows = [torque]
         lower = [-self.model.tau_limit - h[6:]]
         upper = [self.model.tau_limit - h[6:]]
@@ -137,8 +160,8 @@ class WholeBodyQP:
             block = np.zeros((Cf.shape[0], nv + n_f))
             block[:, nv + 12 * k : nv + 12 * (k + 1)] = Cf
             C_rows.append(block)
-            lower.append(lf)
-            upper.append(uf)
+            lower.append(lf / FORCE_UNIT)
+            upper.append(uf / FORCE_UNIT)
         level = hqp.Level(
             np.vstack(eq_rows),
             np.concatenate(eq_rhs),
@@ -153,10 +176,10 @@ class WholeBodyQP:
         self,
         q: np.ndarray,
         v: np.ndarray,
-        levels: list[tuple[str, list[Task]]],
+        levels: list[TaskLevel],
         kin: kinematics.Kinematics | None = None,
     ) -> WBCResult:
-        """Solve physics plus ``levels`` (name, tasks) at state (q, v).
+        """Solve physics plus ``levels`` (highest first) at state (q, v).
 
         Args:
             kin: the tick's kinematics of ``self.frames`` if the caller has it already.
@@ -175,20 +198,23 @@ class WholeBodyQP:
         t1 = time.perf_counter()
         active = [name for name, c in self.contacts.items() if c.weight > 0.0]
         level0, Jc = self.physics_level(M, h, kin, q, v, active)
-        ctx = TaskContext(model, q, v, kin, 12 * len(active), centroidal)
+        ctx = TaskContext(model, q, v, kin, 12 * len(active), centroidal, FORCE_UNIT)
         built = [level0]
-        for name, tasks in levels:
-            rows = [task.equations(ctx) for task in tasks]
+        for level in levels:
+            rows = [task.equations(ctx) for task in level.tasks]
             built.append(
                 hqp.Level(
-                    np.vstack([a for a, _ in rows]), np.concatenate([b for _, b in rows]), name=name
+                    np.vstack([a for a, _ in rows]),
+                    np.concatenate([b for _, b in rows]),
+                    name=level.name,
+                    damping=level.damping,
                 )
             )
         t2 = time.perf_counter()
         result = hqp.solve(built, self.solver)
         t3 = time.perf_counter()
         nv = model.nv
-        vdot, f = result.x[:nv], result.x[nv:]
+        vdot, f = result.x[:nv], FORCE_UNIT * result.x[nv:]
         tau = M[6:] @ vdot + h[6:] - Jc[:, 6:].T @ f
         forces = {c: f[12 * k : 12 * (k + 1)].reshape(4, 3) for k, c in enumerate(active)}
         return WBCResult(

@@ -8,6 +8,7 @@ import pytest
 
 from coex_ctrl.controller import FEET, BalanceController
 from coex_ctrl.dynamics import mass_matrix
+from coex_ctrl.hqp import HOLD_TOL
 from coex_ctrl.interface import FootSensor, State
 from coex_ctrl.kinematics import compute
 from coex_ctrl.model import RobotModel
@@ -18,6 +19,7 @@ from coex_ctrl.tasks import (
     PostureTask,
     TaskContext,
 )
+from coex_ctrl.wbc import FORCE_UNIT
 from sim.convention import qvel_from_v, v_from_qvel
 from sim.subjects import coupled_spec, study_wearer
 from sim.world import standing_pose
@@ -52,18 +54,14 @@ def _state(q: np.ndarray, v: np.ndarray) -> State:
 
 
 def _levels(ctrl: BalanceController) -> list:
-    return [
-        ("com", [ctrl.com]),
-        ("torso", [ctrl.torso]),
-        ("posture", [ctrl.posture]),
-        ("forces", [ctrl.forces]),
-    ]
+    return ctrl.levels
 
 
 @pytest.mark.parametrize("solver", ["cascade:daqp"])
 def test_solution_satisfies_floating_base_dynamics_and_contacts(mj_and_model, solver) -> None:
     """M_b v̇ + h_b = J_c,bᵀ f and J_s v̇ = -J̇_s v to 1e-6 (relative), the torques within
-    their limits, every corner force inside its friction pyramid with n·f >= 0."""
+    their limits, every corner force inside its friction pyramid with n·f >= 0 (to the
+    hierarchy's holding tolerance, ``tol``)."""
     _, model = mj_and_model
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -86,10 +84,16 @@ def test_solution_satisfies_floating_base_dynamics_and_contacts(mj_and_model, so
             R = kin.rot[c]
             for corner in res.forces[c]:
                 n, t1, t2 = corner @ R[:, 2], corner @ R[:, 0], corner @ R[:, 1]
-                assert n >= -1e-6
+                assert n >= -tol
                 k = ctrl.contacts[c].mu / np.sqrt(2)
-                assert abs(t1) <= k * n + 1e-6 and abs(t2) <= k * n + 1e-6
-        assert np.all(np.abs(res.tau) <= model.tau_limit + 1e-6)
+                assert abs(t1) <= k * n + tol and abs(t2) <= k * n + tol
+        # Torque rows [M_a, -F_u J_c,aᵀ] are held to HOLD_TOL in units of their norm.
+        row_norms = np.linalg.norm(np.hstack((M[6:], -FORCE_UNIT * Jc[:, 6:].T)), axis=1)
+        assert np.all(np.abs(res.tau) <= model.tau_limit + 10 * HOLD_TOL * row_norms)
+
+
+# The hierarchy holds inequality rows to HOLD_TOL in the variables' units (forces in kN).
+tol = 10 * HOLD_TOL * FORCE_UNIT  # N
 
 
 def test_mujoco_reproduces_the_qp_acceleration(mj_and_model) -> None:
@@ -136,7 +140,7 @@ def test_com_task_outranks_torso_and_posture(mj_and_model) -> None:
     ctrl._references(kin, list(FEET))
     ctrl.com.position = kin.com + np.array([0.05, 0.03, -0.02])  # y cannot be met in stance
     ctrl.torso.rotation = np.eye(3)
-    alone = ctrl.wbc.solve(q, v, [("com", [ctrl.com])], kin=kin).hqp.residuals[1].equality
+    alone = ctrl.wbc.solve(q, v, ctrl.levels[:1], kin=kin).hqp.residuals[1].equality
     full = ctrl.wbc.solve(q, v, _levels(ctrl), kin=kin).hqp.residuals[1].equality
     assert full == pytest.approx(alone, rel=1e-8, abs=1e-10)
 
