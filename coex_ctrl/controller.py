@@ -100,6 +100,12 @@ class BalanceController:
     ) -> None:
         self.model = model
         self.config = cfg = config or BalanceConfig()
+        if cfg.solver == "daqp" and cfg.torso_damping > 0:
+            raise ValueError(
+                "BalanceConfig: the torso level is damped (torso_damping = "
+                f"{cfg.torso_damping}); DAQP's native hierarchy has no damping: use a "
+                "cascade back-end (cascade:daqp, cascade:osqp, cascade:proxqp)"
+            )
         self.contacts = {f: FlatFootContact(f, mu=cfg.mu) for f in FEET}
         self.wbc = WholeBodyQP(model, self.contacts, frames=("torso",), solver=cfg.solver)
         # With both soles flat the pelvis cannot translate sideways or yaw, and rolls only

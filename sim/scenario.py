@@ -60,7 +60,7 @@ class ControllerSection:
     solver: str = _f(
         "cascade:daqp",
         "balance: HQP back-end",
-        choices=("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp"),
+        choices=("cascade:daqp", "cascade:osqp", "cascade:proxqp"),
     )
     kp_com: float = _f(100.0, "balance: CoM stiffness, 1/s^2", 0.0, 1e4)
     kd_com: float = _f(20.0, "balance: CoM damping, 1/s", 0.0, 1e3)

@@ -18,11 +18,18 @@ them), so the per-level residuals are well defined even where ``x`` is not.
   is solved by a tight solver, polished on its active set and accepted only with a KKT
   certificate (see :func:`_certified_qp`).
 * :func:`random_hierarchy` and :func:`well_posed_hierarchies`: random instances, and the
-  well-posedness filter the accuracy tests rely on (:func:`is_well_posed`).
+  well-posedness filter the accuracy tests rely on (:func:`is_well_posed`);
+  :func:`random_level` (an extra lowest level) and :func:`wbc_hierarchy` (a whole-body
+  control sized hierarchy).
+* :class:`Guarded`: runs a function (the solver under test, passed in by the caller) in a
+  forked worker with a time limit, so a back-end that hangs fails a test instead of
+  stalling the suite.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -42,9 +49,10 @@ RANK_TOL = 1e-9  # absolute singular-value threshold on unit rows
 FIX_TOL = 1e-9  # a row violated by more than this has its value fixed below its level
 HOLD_TOL = 1e-10  # relaxation of the satisfied inequality rows held below their level
 ACTIVE_GUESS_TOL = 1e-7  # a solver's constraint slack below this: guessed active
-ACTIVE_TOL = 1e-11  # slack below this: active in the certificate
-FEAS_TOL = 1e-11  # primal feasibility of a certified point
+ACTIVE_TOL = 1e-10  # relative slack below this: active in the certificate
+FEAS_TOL = 1e-10  # relative primal feasibility of a certified point
 STAT_TOL = 1e-10  # stationarity residual of a certified point (relative to 1 + ‖q‖)
+LOOSE = 100.0  # the second tier: all three tolerances x 100 (see _certified_qp)
 PERTURBATION = 1e-9  # right-hand-side perturbation of the well-posedness filter
 STABILITY_TOL = 1e-7  # largest relative residual change it accepts
 
@@ -214,7 +222,12 @@ def projected_spectrum(levels: Sequence[Any], n: int) -> np.ndarray:
 
 @dataclass
 class _QP:
-    """``min ½ vᵀ P v + qᵀ v  s.t.  E v = e,  G v <= h``."""
+    """``min ½ vᵀ P v + qᵀ v  s.t.  E v = e,  G v <= h``.
+
+    Tolerances are relative to the size of the right-hand side: a constraint counts as
+    violated when ``G_i v - h_i > FEAS_TOL (1 + |h_i|)`` and as active when its slack is
+    below ``ACTIVE_TOL (1 + |h_i|)``.
+    """
 
     P: np.ndarray
     q: np.ndarray
@@ -224,29 +237,55 @@ class _QP:
     e: np.ndarray
 
     def infeasibility(self, v: np.ndarray) -> float:
-        eq = np.abs(self.E @ v - self.e).max(initial=0.0)
-        return max(eq, (self.G @ v - self.h).max(initial=0.0))
+        """Largest relative violation of the constraints at ``v``."""
+        eq = (np.abs(self.E @ v - self.e) / (1.0 + np.abs(self.e))).max(initial=0.0)
+        ineq = ((self.G @ v - self.h) / (1.0 + np.abs(self.h))).max(initial=0.0)
+        return max(eq, ineq)
 
-    def certified(self, v: np.ndarray) -> bool:
+    def certified(self, v: np.ndarray, factor: float = 1.0) -> bool:
         """KKT certificate: feasible, and ``P v + q + Eᵀλ + G_Wᵀμ = 0`` with ``μ >= 0``.
 
         ``W`` holds the constraints active at ``v``; the multipliers are found by a
         bounded least-squares problem, so degenerate (non-unique) duals are handled.
+        ``factor`` scales the three tolerances.
         """
-        if not np.all(np.isfinite(v)) or self.infeasibility(v) > FEAS_TOL:
+        if not np.all(np.isfinite(v)) or self.infeasibility(v) > factor * FEAS_TOL:
             return False
         grad = self.P @ v + self.q
-        active = self.G @ v >= self.h - ACTIVE_TOL
+        active = self.G @ v >= self.h - factor * ACTIVE_TOL * (1.0 + np.abs(self.h))
         J = np.hstack((self.E.T, self.G[active].T))
-        tol = STAT_TOL * (1.0 + np.linalg.norm(self.q))
+        tol = factor * STAT_TOL * (1.0 + np.linalg.norm(self.q))
         if J.shape[1] == 0:
             return bool(np.linalg.norm(grad) <= tol)
         lb = np.concatenate((np.full(len(self.e), -np.inf), np.zeros(int(active.sum()))))
         fit = lsq_linear(J, -grad, bounds=(lb, np.inf), method="bvls", tol=1e-14)
         return bool(np.linalg.norm(J @ fit.x + grad) <= tol)
 
+    def independent(self, working: np.ndarray) -> np.ndarray:
+        """The rows of ``working`` that are independent of ``E`` and of each other.
+
+        Greedy, in order: a row is kept when its component orthogonal to ``E`` and to the
+        rows kept so far is longer than ``RANK_TOL``. At a degenerate vertex the others
+        hold by themselves; keeping them would make the KKT matrix singular.
+        """
+        basis = np.zeros((0, self.G.shape[1]))
+        if len(self.e):
+            basis = np.linalg.qr(self.E.T)[0].T
+        kept = []
+        for i in working:
+            g = self.G[i] - basis.T @ (basis @ self.G[i])
+            g = g - basis.T @ (basis @ g)  # twice is enough (Kahan)
+            norm = np.linalg.norm(g)
+            if norm > RANK_TOL * max(1.0, np.linalg.norm(self.G[i])):
+                basis = np.vstack((basis, g / norm))
+                kept.append(i)
+        return np.array(kept, dtype=int)
+
     def equality_qp(self, working: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Minimiser with the constraints ``working`` held as equalities, and their μ."""
+        """Minimiser with the constraints ``working`` held as equalities, and their μ.
+
+        One least-squares solve of the KKT system and one step of iterative refinement.
+        """
         G_w = self.G[working]
         nv, ne, nw = len(self.q), len(self.e), len(G_w)
         K = np.zeros((nv + ne + nw, nv + ne + nw))
@@ -257,32 +296,57 @@ class _QP:
         K[nv + ne :, :nv] = G_w
         rhs = np.concatenate((-self.q, self.e, self.h[working]))
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        sol += np.linalg.lstsq(K, rhs - K @ sol, rcond=None)[0]
         return sol[:nv], sol[nv + ne :]
 
-    def polish(self, v0: np.ndarray) -> np.ndarray | None:
-        """Active-set refinement from a solver's point; a certified optimum or None."""
+    def polish(
+        self, v0: np.ndarray, z0: np.ndarray | None, loose: list[np.ndarray]
+    ) -> np.ndarray | None:
+        """Active-set refinement from a solver's point; a certified optimum or None.
+
+        Two starting working sets are tried: the constraints with a clearly positive
+        multiplier ``z0`` (when the solver gives them) and the constraints nearly active
+        at ``v0``. Each round solves the equality-constrained QP on the independent part
+        of the working set, then adds the constraints that point breaks, or drops the one
+        with the most negative multiplier; a repeated working set ends the attempt.
+        Points that pass the certificate only with the tolerances x ``LOOSE`` (typical of
+        a degenerate vertex, where more constraints are active than there is freedom) are
+        appended to ``loose``.
+        """
         if not np.all(np.isfinite(v0)):
             return None
         if self.certified(v0):
             return v0
-        slack = self.h - self.G @ v0
-        working = slack <= ACTIVE_GUESS_TOL * (1.0 + np.abs(self.h))
-        for _ in range(2 * len(self.h) + 5):
-            v, mu = self.equality_qp(np.flatnonzero(working))
-            violated = self.G @ v > self.h + FEAS_TOL
-            if np.any(violated & ~working):
-                working |= violated
-                continue
-            if self.certified(v):
-                return v
-            if len(mu) == 0 or mu.min() >= 0.0:
-                return None
-            working[np.flatnonzero(working)[np.argmin(mu)]] = False
+        if self.certified(v0, LOOSE):
+            loose.append(v0)
+        scale = 1.0 + np.abs(self.h)
+        starts = [self.h - self.G @ v0 <= ACTIVE_GUESS_TOL * scale]
+        if z0 is not None and len(z0) == len(self.h) and np.all(np.isfinite(z0)):
+            starts.insert(0, z0 > ACTIVE_GUESS_TOL * (1.0 + np.abs(z0).max(initial=0.0)))
+        for working in starts:
+            seen: set[bytes] = set()
+            while working.tobytes() not in seen:
+                seen.add(working.tobytes())
+                rows = self.independent(np.flatnonzero(working))
+                v, mu = self.equality_qp(rows)
+                violated = self.G @ v - self.h > FEAS_TOL * scale
+                if np.any(violated & ~working):
+                    working = working | violated
+                    continue
+                if self.certified(v):
+                    return v
+                if self.certified(v, LOOSE):
+                    loose.append(v)
+                if len(mu) == 0 or mu.min() >= 0.0:
+                    break
+                working = working.copy()
+                working[rows[np.argmin(mu)]] = False
         return None
 
 
-def _solver_points(qp: _QP) -> Iterator[np.ndarray]:
-    """Candidate minimisers from clarabel, quadprog and OSQP, lazily, in that order."""
+def _solver_points(qp: _QP) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+    """Candidate minimisers and inequality multipliers from clarabel, quadprog and OSQP,
+    lazily, in that order."""
     G = qp.G if len(qp.h) else None
     h = qp.h if len(qp.h) else None
     E = qp.E if len(qp.e) else None
@@ -301,20 +365,25 @@ def _solver_points(qp: _QP) -> Iterator[np.ndarray]:
             except Exception:  # noqa: BLE001 - any failure: try the next solver
                 continue
         if sol.x is not None and np.all(np.isfinite(sol.x)):
-            yield np.asarray(sol.x, dtype=float)
+            z = None if sol.z is None or h is None else np.asarray(sol.z, dtype=float)
+            yield np.asarray(sol.x, dtype=float), z
 
 
 def _certified_qp(qp: _QP) -> np.ndarray:
     """A certified minimiser of ``qp``: each solver's point, polished; raise if none works.
 
     The solvers only supply a starting point (in effect an active set); the accepted point
-    satisfies the KKT conditions to ``FEAS_TOL`` / ``ACTIVE_TOL`` / ``STAT_TOL``, checked by
-    :meth:`_QP.certified` whatever produced it.
+    satisfies the KKT conditions, checked by :meth:`_QP.certified` whatever produced it:
+    to ``FEAS_TOL`` / ``ACTIVE_TOL`` / ``STAT_TOL`` (1e-10) when some point does, else to
+    100 times those (1e-8; the least infeasible such point), else ReferenceError.
     """
-    for v0 in _solver_points(qp):
-        v = qp.polish(v0)
+    loose: list[np.ndarray] = []
+    for v0, z0 in _solver_points(qp):
+        v = qp.polish(v0, z0, loose)
         if v is not None:
             return v
+    if loose:
+        return min(loose, key=qp.infeasibility)
     raise ReferenceError("no solver produced a certified optimum")
 
 
@@ -432,7 +501,8 @@ def random_hierarchy(rng: np.random.Generator, equality_only: bool = False) -> l
             if eq_rows and rng.random() < 0.3:  # clash with a higher equality row
                 row = eq_rows[int(rng.integers(len(eq_rows)))]
                 C[-1] = row / np.linalg.norm(row)
-                lower[-1], upper[-1] = rng.normal() - 1.0, rng.normal() + 1.0
+                c, half = rng.normal(), rng.uniform(0.5, 2.0)
+                lower[-1], upper[-1] = c - half, c + half
             s = _row_scales(rng, m_in)
             C, lower, upper = C * s[:, None], lower * s, upper * s
         if A is None and C is None:
@@ -449,22 +519,24 @@ def random_hierarchy(rng: np.random.Generator, equality_only: bool = False) -> l
 def perturbed(levels: Sequence[Any], rng: np.random.Generator, size: float) -> list[Level]:
     """The hierarchy with every right-hand side (b, lower, upper) moved by ±size.
 
-    The move is ``size`` in unit-row distance (``size * ‖row‖`` in the row's units) with a
-    random sign per entry; infinite bounds stay infinite.
+    In the rows' own units, with a random sign per entry; infinite bounds stay infinite.
     """
     out = []
     for level in levels:
-        n = n_variables([level]) if level.A is not None or level.C is not None else 0
-        A, b, C, lower, upper = level_parts(level, n)
-        sa = size * np.linalg.norm(A, axis=1) * rng.choice((-1.0, 1.0), len(b))
-        sc = size * np.linalg.norm(C, axis=1) * rng.choice((-1.0, 1.0), len(lower))
+
+        def moved(v: Any) -> np.ndarray | None:
+            if v is None:
+                return None
+            v = np.asarray(v, dtype=float).ravel()
+            return v + size * rng.choice((-1.0, 1.0), len(v))
+
         out.append(
             Level(
                 level.A,
-                None if level.b is None else b + sa,
+                moved(level.b),
                 level.C,
-                None if level.lower is None else lower + sc,
-                None if level.upper is None else upper + sc,
+                moved(level.lower),
+                moved(level.upper),
                 name=level.name,
             )
         )
@@ -543,3 +615,184 @@ def well_posed_hierarchies(seed: int, count: int, equality_only: bool = False) -
         if ok and ref is not None:
             kept.append(Instance(levels, n, ref))
     return InstanceSet(kept, drawn)
+
+
+def random_level(rng: np.random.Generator, n: int, name: str = "extra") -> Level:
+    """A random level to append below a hierarchy: 1 to n equality rows (random, unscaled
+    rows) and, with probability 0.7, 1 to n/2 + 1 inequality rows, some conflicting."""
+    m_eq = int(rng.integers(1, n + 1))
+    A, b = rng.normal(size=(m_eq, n)), 3.0 * rng.normal(size=m_eq)
+    if rng.random() >= 0.7:
+        return Level(A, b, name=name)
+    m_in = int(rng.integers(1, n // 2 + 2))
+    C = rng.normal(size=(m_in, n))
+    norms = np.linalg.norm(C, axis=1)
+    centre, half = 2.0 * rng.normal(size=m_in), rng.uniform(0.1, 1.0, m_in)
+    return Level(A, b, C, (centre - half) * norms, (centre + half) * norms, name=name)
+
+
+# ------------------------------------------------------------------ a WBC-sized hierarchy
+
+WBC_DOF = 28  # floating base (6) + 22 joints: x = (qdd (28), two foot wrenches (12)) = 40
+
+
+def _foot_wrench_rows(mu: float = 0.6, half_x: float = 0.1, half_y: float = 0.05) -> np.ndarray:
+    """Rows ``K w <= 0`` of a flat foot's wrench ``w = (f, m)`` (contact-frame axes):
+    friction pyramid (4), centre of pressure in the sole (4), unilateral normal force (1),
+    yaw torque (2): 11 rows."""
+    fx, fy, fz, mx, my, mz = np.eye(6)
+    return np.array(
+        [
+            fx - mu * fz,
+            -fx - mu * fz,
+            fy - mu * fz,
+            -fy - mu * fz,
+            mx - half_y * fz,
+            -mx - half_y * fz,
+            my - half_x * fz,
+            -my - half_x * fz,
+            -fz,
+            mz - 0.5 * mu * half_x * fz,
+            -mz - 0.5 * mu * half_x * fz,
+        ]
+    )
+
+
+def wbc_hierarchy(rng: np.random.Generator) -> list[Level]:
+    """A random hierarchy with the shape of a whole-body controller's (40 variables).
+
+    ``x = (qdd, w_left, w_right)``, 28 + 6 + 6. Level 0: the 6 floating-base rows of the
+    dynamics ``M_b qdd - J_bᵀ w = -h_b`` and 12 rows of rigid flat-foot contact
+    ``J qdd = -J̇ v``, as equalities; 22 contact-wrench rows (:func:`_foot_wrench_rows`),
+    22 joint-torque limits ``|M_j qdd + h_j - J_jᵀ w| <= τ_max`` and 16 joint-acceleration
+    limits, as inequalities (60 rows). Then: centroidal momentum rate (6 rows), torso
+    orientation (3), pelvis height and lateral position (3), posture of 8 joints (8), and
+    a regularisation of 12 joint accelerations and the 12 wrench components (24). Task
+    targets are large enough that some torque and acceleration limits bind.
+    """
+    nv, nw = WBC_DOF, 12
+    n = nv + nw
+    L = rng.normal(size=(nv, nv)) / np.sqrt(nv)
+    M = L @ L.T + np.diag(rng.uniform(0.05, 2.0, nv))  # a mass matrix (SPD)
+    h = rng.normal(size=nv) * 5.0
+    J = np.hstack((np.tile(np.eye(6), (2, 1)), rng.normal(size=(12, nv - 6)) * 0.3))
+    M_full = np.hstack((M, -J.T))  # M qdd - Jᵀ w = τ_full - h
+    dynamics_base = (M_full[:6], -h[:6])
+    contact = (np.hstack((J, np.zeros((12, nw)))), rng.normal(size=12) * 0.5)
+    K = _foot_wrench_rows()
+    wrench = np.zeros((22, n))
+    wrench[:11, nv : nv + 6] = K
+    wrench[11:, nv + 6 :] = K
+    tau_max = rng.uniform(20.0, 60.0, nv - 6)
+    acc = np.zeros((16, n))
+    acc[np.arange(16), 6 + rng.choice(nv - 6, 16, replace=False)] = 1.0
+    acc_max = rng.uniform(5.0, 20.0, 16)
+    level0 = Level(
+        np.vstack((dynamics_base[0], contact[0])),
+        np.concatenate((dynamics_base[1], contact[1])),
+        np.vstack((wrench, M_full[6:], acc)),
+        np.concatenate((np.full(22, -np.inf), -tau_max - h[6:], -acc_max)),
+        np.concatenate((np.zeros(22), tau_max - h[6:], acc_max)),
+        name="physics",
+    )
+
+    def task(m: int, scale: float, name: str) -> Level:
+        A = np.hstack((rng.normal(size=(m, nv)), np.zeros((m, nw))))
+        return Level(A, rng.normal(size=m) * scale, name=name)
+
+    posture = np.zeros((8, n))
+    posture[np.arange(8), 6 + rng.choice(nv - 6, 8, replace=False)] = 1.0
+    regularisation = np.zeros((24, n))
+    regularisation[np.arange(12), 6 + rng.choice(nv - 6, 12, replace=False)] = 1.0
+    regularisation[12 + np.arange(12), nv + np.arange(12)] = 1.0
+    weight = np.tile([0.0, 0.0, 350.0, 0.0, 0.0, 0.0], 2)  # half the body weight per foot
+    return [
+        level0,
+        task(6, 30.0, "momentum"),
+        task(3, 20.0, "torso"),
+        task(3, 20.0, "pelvis"),
+        Level(posture, rng.normal(size=8) * 10.0, name="posture"),
+        Level(
+            regularisation,
+            np.concatenate((np.zeros(12), weight)),
+            name="regularisation",
+        ),
+    ]
+
+
+# ------------------------------------------------------------------ guarded runs
+
+
+def _serve(function: Callable[..., Any], conn: Any) -> None:
+    """Worker loop: call ``function(*args)`` for every request until the pipe closes.
+
+    The worker's standard output goes to /dev/null (solver libraries print to it).
+    """
+    warnings.simplefilter("ignore")
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
+    while True:
+        try:
+            args = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            conn.send(("ok", function(*args)))
+        except Exception as err:  # noqa: BLE001 - reported to the caller, not raised here
+            conn.send(("error", f"{type(err).__name__}: {err}"))
+
+
+class Guarded:
+    """``function(*args)`` in a forked worker process, abandoned after ``timeout`` s.
+
+    Calling returns ``("ok", value)``, ``("error", message)`` when the function raised, or
+    ``("timeout", None)``; a timed-out (or crashed) worker is killed, by its handle, and
+    a new one is forked for the next call. Use as a context manager (or :meth:`close`).
+    """
+
+    def __init__(self, function: Callable[..., Any], timeout: float) -> None:
+        self.function = function
+        self.timeout = timeout
+        self._process: Any = None
+        self._conn: Any = None
+
+    def _start(self) -> None:
+        ctx = multiprocessing.get_context("fork")
+        parent, child = ctx.Pipe()
+        self._process = ctx.Process(target=_serve, args=(self.function, child), daemon=True)
+        self._process.start()
+        child.close()
+        self._conn = parent
+
+    def _stop(self) -> None:
+        if self._process is not None:
+            if self._process.is_alive():
+                self._process.kill()
+            self._process.join()
+            self._conn.close()
+        self._process = self._conn = None
+
+    def __call__(self, *args: Any) -> tuple[str, Any]:
+        if self._process is None or not self._process.is_alive():
+            self._stop()
+            self._start()
+        self._conn.send(args)
+        if self._conn.poll(self.timeout):
+            try:
+                return self._conn.recv()
+            except (EOFError, OSError):
+                self._stop()
+                return "error", "worker died"
+        self._stop()
+        return "timeout", None
+
+    def close(self) -> None:
+        """Stop the worker."""
+        self._stop()
+
+    def __enter__(self) -> Guarded:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
