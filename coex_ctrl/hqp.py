@@ -57,9 +57,17 @@ _TIGHT = {
         "polish": True,
         "max_iter": 100000,
     },
-    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+    "proxqp": {
+        "eps_abs": 1e-9,
+        "eps_rel": 0.0,
+        "check_duality_gap": True,
+        "eps_duality_gap_abs": 1e-9,
+        "eps_duality_gap_rel": 0.0,
+        "max_iter": 10000,
+    },
     "daqp": {"primal_tol": 1e-9},
 }
+_RETRY = {"daqp": ({"primal_tol": 1e-7}, {"primal_tol": 1e-7, "eps_prox": 1e-6})}
 
 
 @dataclass(frozen=True)
@@ -196,13 +204,19 @@ def _without_fixed_rows(parts: list, n: int) -> list:
 
     Such a row's residual cannot change below its level (for example a torso yaw row
     when both feet are held flat). DAQP's hierarchy stops with "no freedom" on them;
-    dropping them changes no level's optimum. Inequality rows are kept.
+    dropping them changes no level's optimum. Inequality rows they make constant are
+    dropped too: DAQP counts such a row, once violated, as a used-up degree of freedom
+    and skips the levels below.
     """
     Z = np.eye(n)
     out = []
     for A, b, C, lower, upper in parts:
-        keep = np.linalg.norm(A @ Z, axis=1) > RANK_TOL if Z.shape[1] else np.zeros(len(b), bool)
-        out.append((A[keep], b[keep], C, lower, upper))
+        if Z.shape[1]:
+            keep = np.linalg.norm(A @ Z, axis=1) > RANK_TOL
+            free = np.linalg.norm(C @ Z, axis=1) > RANK_TOL  # inequality rows made constant
+        else:
+            keep, free = np.zeros(len(b), bool), np.zeros(len(lower), bool)
+        out.append((A[keep], b[keep], C[free], lower[free], upper[free]))
         if len(b) and Z.shape[1]:
             Z = Z @ _null_space(A @ Z)
     return out
@@ -247,6 +261,10 @@ def _one_sided(M: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarra
     return np.vstack((M[hi], -M[lo])), np.concatenate((upper[hi] - y[hi], y[lo] - lower[lo]))
 
 
+def _found(solution: qpsolvers.Solution) -> bool:
+    return bool(solution.found) and solution.x is not None and bool(np.all(np.isfinite(solution.x)))
+
+
 def _least_squares(M: np.ndarray, r: np.ndarray, damping: float) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-norm ``argmin ‖M z - r‖² + λ² ‖z‖²`` (the minimiser the proximal iterations
     reach when λ = 0) and an orthonormal basis of the null space of ``M``, from one SVD."""
@@ -279,7 +297,14 @@ def _proximal_qp(
         q_rho[:r] -= rho * z
         problem = qpsolvers.Problem(P_rho, q_rho, G if len(h) else None, h if len(h) else None)
         solution = qpsolvers.solve_problem(problem, solver=solver, **_TIGHT[solver])
-        if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
+        for retry in _RETRY.get(solver, ()):
+            if _found(solution):
+                break
+            # At a degenerate vertex (more active rows than free variables) the held rows'
+            # accumulated round-off can exceed the tight tolerance: retry looser, then
+            # with DAQP's own proximal iterations.
+            solution = qpsolvers.solve_problem(problem, solver=solver, **retry)
+        if not _found(solution):
             return None
         step = solution.x[:r] - z
         z = solution.x[:r]
@@ -362,6 +387,10 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     if n is None:
         raise ValueError("no level has a matrix: the number of variables is unknown")
     parts = [level.parts(n) for level in levels]
+    for level, (A, b, C, lower, upper) in zip(levels, parts, strict=True):
+        finite = np.isfinite(A).all() and np.isfinite(b).all() and np.isfinite(C).all()
+        if not finite or np.isnan(lower).any() or np.isnan(upper).any():
+            raise ValueError(f"level {level.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
     t0 = time.perf_counter()

@@ -549,9 +549,9 @@ def is_well_posed(
     """The well-posedness filter: is the reference's answer stable?
 
     Keeps the instance iff the reference solves it and also its :func:`perturbed` copy
-    (every right-hand side moved by ``PERTURBATION`` = 1e-9), and no level's residual
-    (equality or inequality) changes by more than ``STABILITY_TOL`` = 1e-7 relative
-    (``|Δr| / (1 + |r|)``): a sensitivity below ~100. An ill-posed instance (a lower
+    (every right-hand side moved by ``PERTURBATION`` = 1e-9 in its own units), and no
+    level's residual (equality or inequality) changes by more than ``STABILITY_TOL`` =
+    1e-7 relative (``|Δr| / (1 + |r|)``): a sensitivity below ~100. An ill-posed instance (a lower
     level's optimum hanging on a near-degenerate higher level) fails it, as do the
     instances the reference cannot certify. Returns ``(kept, reference residuals)``.
     """
