@@ -28,6 +28,7 @@ __all__ = [
     "floating_base_inverse_dynamics",
     "generalized_gravity",
     "inverse_dynamics",
+    "mass_and_mne",
     "mass_matrix",
     "mne",
 ]
@@ -138,11 +139,26 @@ def mass_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
     Pinocchio's ``crba`` include it too.
     """
     q = model.check_q(q)
-    fw = _forward(model, q, None)
+    return _mass_matrix(model, _forward(model, q, None))
+
+
+def _mass_matrix(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
     IJ = np.einsum("kab,kbj->kaj", model.inertia, fw.J)
     M = np.einsum("kai,kaj->ij", fw.J, IJ)
     M[np.diag_indices_from(M)] += model.armature
     return M
+
+
+def mass_and_mne(
+    model: RobotModel, q: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(M, C, G)`` of :func:`mass_matrix` and :func:`mne` from one forward pass (a
+    control tick needs all three)."""
+    q = model.check_q(q)
+    v = model.check_vector(v, "v", model.nv)
+    fw = _forward(model, q, v)
+    C, G = _mne(model, fw)
+    return _mass_matrix(model, fw), C, G
 
 
 def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +180,11 @@ def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
     """
     q = model.check_q(q)
     v = model.check_vector(v, "v", model.nv)
-    fw = _forward(model, q, v)
+    return _mne(model, _forward(model, q, v))
+
+
+def _mne(model: RobotModel, fw: _ForwardPass) -> tuple[np.ndarray, np.ndarray]:
+    """Table IV lines 10-26 on a forward pass with velocities."""
     I = model.inertia
     # Line 10: M_1,i = (v_i ×* I_i J_i) + I_i J̇_i and f_g,i = I_i g_i (line 12 for the base).
     M1 = np.empty_like(fw.J)

@@ -51,10 +51,19 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix of a right-hand rotation by ``angle`` (rad) about the unit ``axis``.
 
-    Rodrigues' formula; the result maps vectors of the rotated frame into the fixed one.
+    Rodrigues' formula ``c 1 + s [u]× + (1 - c) u uᵀ``, written out; the result maps
+    vectors of the rotated frame into the fixed one.
     """
-    K = skew(axis)
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    t = 1.0 - c
+    return np.array(
+        [
+            [c + t * x * x, t * x * y - s * z, t * x * z + s * y],
+            [t * x * y + s * z, c + t * y * y, t * y * z - s * x],
+            [t * x * z - s * y, t * y * z + s * x, c + t * z * z],
+        ]
+    )
 
 
 def rotation_log(R: np.ndarray) -> np.ndarray:

@@ -191,8 +191,7 @@ class WholeBodyQP:
         model = self.model
         if kin is None:
             kin = kinematics.compute(model, q, v, list(self.frames))
-        M = dynamics.mass_matrix(model, q)
-        C, G = dynamics.mne(model, q, v)
+        M, C, G = dynamics.mass_and_mne(model, q, v)
         h = C @ v + G
         centroidal = dynamics.centroidal_map(model, q, v) if self.with_centroidal else None
         t1 = time.perf_counter()

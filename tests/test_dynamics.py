@@ -290,3 +290,14 @@ def test_generalized_gravity_equals_mne_G(case: Case) -> None:
             case.label(i),
         )
     worst.check()
+
+
+def test_mass_and_mne_equals_the_separate_calls(case: Case) -> None:
+    """dynamics.mass_and_mne(q, v) is (mass_matrix(q), *mne(q, v)), from one forward pass."""
+    worst = Worst("mass_and_mne vs separate", 1e-14)
+    for i, (q, v, _) in enumerate(case.states[:50]):
+        M, C, G = dynamics.mass_and_mne(case.ours, q, v)
+        C_ref, G_ref = dynamics.mne(case.ours, q, v)
+        for ours, ref in ((M, dynamics.mass_matrix(case.ours, q)), (C, C_ref), (G, G_ref)):
+            worst.add(ours, ref, case.label(i))
+    worst.check()
