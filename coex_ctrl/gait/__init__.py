@@ -1,0 +1,23 @@
+"""Gait generation: footstep plan, ZMP reference, CoM by preview control, swing-foot paths.
+
+Modules: :mod:`coex_ctrl.gait.footsteps` (gait parameters, footsteps and support phases),
+:mod:`coex_ctrl.gait.zmp` (the ZMP reference), :mod:`coex_ctrl.gait.preview` (Kajita 2003
+preview control of the cart-table model), :mod:`coex_ctrl.gait.swing` (swing-foot
+trajectories). World frame: z up, x forward, y left; SI units.
+"""
+
+from coex_ctrl.gait.footsteps import Footstep, FootstepPlan, GaitParameters, Phase, plan_footsteps
+from coex_ctrl.gait.preview import PreviewController
+from coex_ctrl.gait.swing import swing_trajectory
+from coex_ctrl.gait.zmp import zmp_reference
+
+__all__ = [
+    "Footstep",
+    "FootstepPlan",
+    "GaitParameters",
+    "Phase",
+    "PreviewController",
+    "plan_footsteps",
+    "swing_trajectory",
+    "zmp_reference",
+]
