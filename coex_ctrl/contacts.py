@@ -61,11 +61,6 @@ class FlatFootContact:
         a, b = self.half_length, self.half_width
         return np.array([[a, b, 0.0], [a, -b, 0.0], [-a, -b, 0.0], [-a, b, 0.0]])
 
-    @property
-    def active(self) -> bool:
-        """True while the contact carries or may carry force (weight above zero)."""
-        return self.weight > 0.0 or self._target > 0.0
-
     def ramp_to(self, target: float) -> None:
         """Start ramping the weight towards ``target`` (0: remove, 1: add)."""
         self._target = float(np.clip(target, 0.0, 1.0))

@@ -301,3 +301,17 @@ def test_mass_and_mne_equals_the_separate_calls(case: Case) -> None:
         for ours, ref in ((M, dynamics.mass_matrix(case.ours, q)), (C, C_ref), (G, G_ref)):
             worst.add(ours, ref, case.label(i))
     worst.check()
+
+
+def test_floating_base_inverse_dynamics_leaves_the_base_free(
+    case: Case, rng: np.random.Generator
+) -> None:
+    """Table III in full: with the base acceleration it returns, inverse_dynamics gives zero
+    base wrench and its joint torques, with random joint accelerations and external wrenches."""
+    worst = Worst("floating-base NE", 1e-10)
+    for i, (q, v, vdot) in enumerate(case.states[:50]):
+        w = _wrenches(case, rng)
+        base_vdot, tau = dynamics.floating_base_inverse_dynamics(case.ours, q, v, vdot[6:], w)
+        full = dynamics.inverse_dynamics(case.ours, q, v, np.concatenate((base_vdot, vdot[6:])), w)
+        worst.add(full, np.concatenate((np.zeros(6), tau)), case.label(i))
+    worst.check()
