@@ -1,8 +1,9 @@
 """Time the balance controller's tick on the standing scenario, for every HQP back-end.
 
 Runs scenarios/balance.toml (wearer 2, nominal-wearer model) in closed loop for a few
-seconds per back-end and reports, per tick, the median and 99th percentile of: model
-(Table I kinematics, M, the MNE's C and G), QP build, solve, and the whole tick; and how
+seconds per back-end and reports, per tick, the median and 99th percentile of:
+kinematics (Table I), model (M and the MNE's C and G), QP build, solve, and the whole
+tick; and how
 many ticks the back-end failed (the controller then sends its safe command). Timings
 are never pass/fail: the machine is noisy.
 
@@ -37,13 +38,13 @@ def measure(solver: str, duration: float) -> dict[str, np.ndarray]:
     )
     sensors = Sensors(world.model, world.foot_geoms, world.sole_sites)
     m, d = world.model, world.data
-    rows = {"model": [], "build": [], "solve": [], "tick": [], "failed": []}
+    rows = {"kinematics": [], "model": [], "build": [], "solve": [], "tick": [], "failed": []}
     for _ in range(round(duration / m.opt.timestep)):
         state = sensors.read(d)
         t0 = time.perf_counter()
         command = controller.step(state)
         rows["tick"].append(time.perf_counter() - t0)
-        for key in ("model", "build", "solve"):
+        for key in ("kinematics", "model", "build", "solve"):
             rows[key].append(command.diagnostics[f"{key}_time"])
         rows["failed"].append(command.diagnostics["qp_status"])
         d.ctrl[:] = command.tau
@@ -57,8 +58,9 @@ def main() -> None:
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     print(f"balance controller, wearer 2, {args.duration:g} s at 1 kHz per back-end (ms)")
-    print(f"{'back-end':15s} {'model':>13s} {'build':>13s} {'solve':>13s} {'tick':>13s} failed")
-    print(f"{'':15s}" + " median   p99" * 4)
+    names = ("kinematics", "model", "build", "solve", "tick")
+    print(f"{'back-end':15s} " + " ".join(f"{n:>13s}" for n in names) + " failed")
+    print(f"{'':15s}" + " median   p99" * len(names))
     for solver in SOLVERS:
         try:
             r = measure(solver, args.duration)
@@ -66,8 +68,7 @@ def main() -> None:
             print(f"{solver:15s} not usable here: {err}")
             continue
         cells = [
-            f"{1e3 * np.median(r[k]):6.3f} {1e3 * np.percentile(r[k], 99):6.3f}"
-            for k in ("model", "build", "solve", "tick")
+            f"{1e3 * np.median(r[k]):6.3f} {1e3 * np.percentile(r[k], 99):6.3f}" for k in names
         ]
         print(f"{solver:15s} " + " ".join(cells) + f" {int(r['failed'].sum()):5d}")
 

@@ -23,6 +23,7 @@ raises :class:`SafeStopError` with the offending entries named, which ends a run
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,7 +155,9 @@ class BalanceController:
         for f, c in self.contacts.items():
             c.ramp_to(1.0 if f in in_contact else 0.0)
             c.advance(self.config.dt)
+        t0 = time.perf_counter()
         kin = kinematics.compute(self.model, state.q, state.v, list(self.wbc.frames))
+        kinematics_time = time.perf_counter() - t0
         self._references(kin, in_contact)
         self.forces.n_corners = 4 * sum(c.weight > 0 for c in self.contacts.values())
         result = self.wbc.solve(
@@ -175,6 +178,7 @@ class BalanceController:
             "qp_status": 0 if ok else 1,
             "qp_failed": self.failures,
             "solve_time": result.timings["solve"],
+            "kinematics_time": kinematics_time,
             "model_time": result.timings["model"],
             "build_time": result.timings["build"],
             "com_ref": self.com.position.copy(),
