@@ -14,7 +14,11 @@ Constraints on a corner force ``f`` with the sole's normal ``n`` and tangents ``
 
 ``weight`` in [0, 1] is the contact's ramp: adding a contact raises it from 0 to 1 over
 ``ramp_time`` seconds, removing one lowers it to 0, so the normal forces (and the
-torques) change continuously.
+torques) change continuously. A sole being removed (``releasing``) keeps its bounded
+forces, but the physics level no longer holds it still: with both soles flat the CoM
+sits between them, outside the sole about to carry it alone, so the robot must start to
+roll towards the swing side as the load leaves the other sole, which a fixed sole would
+forbid. The controller holds a releasing sole with a task instead.
 """
 
 from __future__ import annotations
@@ -60,6 +64,11 @@ class FlatFootContact:
         """(4, 3) corner positions in the sole frame, m."""
         a, b = self.half_length, self.half_width
         return np.array([[a, b, 0.0], [a, -b, 0.0], [-a, -b, 0.0], [-a, b, 0.0]])
+
+    @property
+    def releasing(self) -> bool:
+        """Ramping out: the sole still carries force but is no longer held by physics."""
+        return self._target < self.weight
 
     def ramp_to(self, target: float) -> None:
         """Start ramping the weight towards ``target`` (0: remove, 1: add)."""

@@ -9,7 +9,10 @@ nothing else). With
 contact Jacobians of Table I, level 0 holds the physics:
 
 * floating-base rows of the equations of motion, ``M_b v̇ + h_b = J_c,bᵀ f`` (6 rows);
-* stance soles do not accelerate: ``J_s v̇ = -J̇_s v`` (6 rows per sole, world-aligned);
+* stance soles do not accelerate: ``J_s v̇ = -J̇_s v - K J_s v`` (6 rows per sole,
+  world-aligned; ``K`` damps what velocity a sole still has after touchdown;
+  the right-hand sides projected onto the range of ``J_s``, see :func:`consistent_rhs`;
+  a sole being released keeps its forces but not these rows);
 * friction pyramids and normal-force bounds (:mod:`coex_ctrl.contacts`);
 * torque limits, ``-τ_max <= M_a v̇ + h_a - J_c,aᵀ f <= τ_max``;
 * joint limits as acceleration bounds: ``q̈`` such that ``q + q̇ T + ½ q̈ T²`` stays in
@@ -33,7 +36,7 @@ from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import TaskContext
 
-__all__ = ["FORCE_UNIT", "Task", "TaskLevel", "WBCResult", "WholeBodyQP"]
+__all__ = ["FORCE_UNIT", "Task", "TaskLevel", "WBCResult", "WholeBodyQP", "consistent_rhs"]
 
 FORCE_UNIT = 1000.0  # N per unit of a force variable
 
@@ -84,6 +87,22 @@ class WBCResult:
     h: np.ndarray
 
 
+def consistent_rhs(J: np.ndarray, b: np.ndarray, rank_tol: float = hqp.RANK_TOL) -> np.ndarray:
+    """``b`` projected onto the range of ``J`` (singular values above ``rank_tol`` times
+    the largest).
+
+    Two flat soles give 12 sole rows of rank 10 (the pelvis keeps x, z, pitch and a
+    first-order roll): their right-hand sides ``-J̇_s v`` agree only when the state closes
+    the loop exactly. A real state does not (a sole rolls on its edge, a touchdown has
+    not settled), and the unprojected rows would leave the physics level a residual that
+    the levels below must hold. The projection keeps the closest consistent sole
+    accelerations.
+    """
+    U, s, _ = np.linalg.svd(J, full_matrices=False)
+    U = U[:, s > rank_tol * s[0]]
+    return U @ (U.T @ b)
+
+
 class WholeBodyQP:
     """Assembles and solves the prioritized whole-body problem every tick.
 
@@ -94,6 +113,8 @@ class WholeBodyQP:
         solver: an :data:`coex_ctrl.hqp.SOLVERS` back-end.
         joint_limit_horizon: T of the joint-limit acceleration bounds, s.
         with_centroidal: compute ``A_G`` and ``Ȧ_G v`` for momentum tasks.
+        sole_damping: ``K`` of the stance rows ``J_s v̇ = -J̇_s v - K J_s v``, 1/s: a sole
+            that lands still moving is brought to rest rather than kept sliding.
     """
 
     def __init__(
@@ -104,6 +125,7 @@ class WholeBodyQP:
         solver: str = "daqp",
         joint_limit_horizon: float = 0.1,
         with_centroidal: bool = False,
+        sole_damping: float = 0.0,
     ) -> None:
         if solver not in hqp.SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; expected one of {list(hqp.SOLVERS)}")
@@ -115,6 +137,7 @@ class WholeBodyQP:
         self.solver = solver
         self.horizon = joint_limit_horizon
         self.with_centroidal = with_centroidal
+        self.sole_damping = sole_damping
 
     def physics_level(
         self,
@@ -137,10 +160,13 @@ class WholeBodyQP:
         # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
         eq_rows = [np.hstack((M[:6], -Jf[:, :6].T))]
         eq_rhs = [-h[:6]]
-        # Stance soles: J_s v̇ = -J̇_s v.
-        for c in active:
-            eq_rows.append(np.hstack((kin.J[c], np.zeros((6, n_f)))))
-            eq_rhs.append(-kin.Jdot_v[c])
+        # Stance soles (not those being released): J_s v̇ = -J̇_s v, made consistent.
+        held = [c for c in active if not self.contacts[c].releasing]
+        if held:
+            Js = np.vstack([kin.J[c] for c in held])
+            eq_rows.append(np.hstack((Js, np.zeros((Js.shape[0], n_f)))))
+            drift = np.concatenate([kin.Jdot_v[c] for c in held])
+            eq_rhs.append(consistent_rhs(Js, -drift - self.sole_damping * (Js @ v)))
         # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
         torque = np.hstack((M[6:], -Jf[:, 6:].T))
         C_rows = [torque]

@@ -1,0 +1,79 @@
+"""First steps of the walking controller: falls, QP failures, landing errors, lateral rocking.
+
+Runs wearer W for the given time on a straight walk (step 0.08 m, period 0.6 s, first
+swing left) with each feedback law, the controller's model either the wearer's own or
+the nominal wearer's, in a process pool (all cores), and prints one table row per run.
+
+Usage: python benchmarks/walk_steps.py [--wearer 2] [--duration 4.6] [--model own|nominal]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from coex_ctrl.gait import GaitParameters
+from coex_ctrl.model import RobotModel
+from coex_ctrl.walking import WalkingConfig, WalkingController
+from sim.runner import RunConfig, run
+from sim.subjects import coupled_spec, nominal_wearer, study_wearer
+from sim.world import WorldConfig, build_world, standing_pose
+
+GAIT = GaitParameters(step_length=0.08, n_steps=10, first_swing="left")
+
+
+def walk(wearer_id: int, own_model: bool, duration: float, feedback: str) -> str:
+    """One run; its table row."""
+    wearer = study_wearer(wearer_id)
+    world = build_world(wearer, WorldConfig())
+    world.reset(standing_pose(world.robot))
+    modelled = wearer if own_model else nominal_wearer()
+    model = RobotModel.from_mujoco(coupled_spec(modelled, exo_height=wearer.height).compile())
+    ctrl = WalkingController(
+        model, standing_pose(model)[7:], WalkingConfig(gait=GAIT, feedback=feedback)
+    )
+    result = run(world, ctrl, RunConfig(duration=duration))
+    trace, outcome = result.trace, result.outcome
+    w, x, y, z = trace.q[:, 3:7].T
+    roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
+    walking = trace.t > GAIT.t_start
+    landing = " / ".join(
+        f"{1000 * np.linalg.norm(ctrl.landed[k][:2] - ctrl.plan.steps[k].position):.1f}"
+        for k in sorted(ctrl.landed)
+    )
+    fall = f"at {outcome.t_fall:.2f} s" if outcome.fell else "no"
+    com_y = 1000 * trace.com[walking, 1]
+    return (
+        f"| {'own' if own_model else 'nominal'} | {feedback} | {fall} | {ctrl.failures} | "
+        f"{landing} mm | {com_y.min():.0f} to {com_y.max():.0f} mm | "
+        f"{roll[walking].min():.1f} to {roll[walking].max():.1f} deg |"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--wearer", type=int, default=2)
+    parser.add_argument("--duration", type=float, default=4.6, help="s")
+    parser.add_argument("--model", choices=("own", "nominal"), default="own")
+    args = parser.parse_args()
+    feedbacks = ("zif", "bac", "cmc")
+    with ProcessPoolExecutor(os.cpu_count()) as pool:
+        rows = pool.map(
+            walk,
+            [args.wearer] * 3,
+            [args.model == "own"] * 3,
+            [args.duration] * 3,
+            feedbacks,
+        )
+        print(f"wearer {args.wearer}, {args.duration} s, step {GAIT.step_length} m")
+        print("| model | feedback | fall | QP failures | landing errors | CoM y | pelvis roll |")
+        print("|---|---|---|---|---|---|---|")
+        for row in rows:
+            print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,172 @@
+"""The three locomotion feedback laws (ZIF, BAC, CMC) and the stack pieces walking needs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coex_ctrl.contacts import FlatFootContact
+from coex_ctrl.dynamics import centroidal_map
+from coex_ctrl.feedback import (
+    AdmittanceFeedback,
+    FeedbackSignals,
+    MomentumFeedback,
+    ZmpImpedanceFeedback,
+    make_feedback,
+)
+from coex_ctrl.kinematics import compute
+from coex_ctrl.model import RobotModel
+from coex_ctrl.tasks import TaskContext
+from coex_ctrl.wbc import WholeBodyQP, consistent_rhs
+from sim.subjects import coupled_spec, nominal_wearer
+from sim.world import standing_pose
+
+OMEGA = np.sqrt(9.81 / 0.99)
+
+
+def _signals(**changes) -> FeedbackSignals:
+    """A still robot on its plan: CoM over the reference ZMP, nothing unexplained."""
+    base = dict(
+        t=0.0,
+        dt=0.001,
+        com=np.array([0.0, 0.0, 0.99]),
+        com_velocity=np.zeros(3),
+        zmp=np.zeros(2),
+        zmp_ref=np.zeros(2),
+        com_ref=np.array([0.0, 0.0, 0.99]),
+        com_velocity_ref=np.zeros(3),
+        com_acceleration_ref=np.zeros(3),
+        single_support=True,
+        omega=OMEGA,
+        soles=np.array([[0.0, 0.088], [0.0, -0.088]]),
+        com_acceleration=np.zeros(3),
+    )
+    return FeedbackSignals(**(base | changes))
+
+
+@pytest.fixture(scope="module")
+def model() -> RobotModel:
+    return RobotModel.from_mujoco(coupled_spec(nominal_wearer()).compile())
+
+
+def test_make_feedback_names_the_choices() -> None:
+    assert isinstance(make_feedback("zif", 100.0, 100.0, 20.0), ZmpImpedanceFeedback)
+    with pytest.raises(ValueError, match=r"unknown feedback 'lqr'.*\['bac', 'cmc', 'zif'\]"):
+        make_feedback("lqr", 100.0, 100.0, 20.0)
+
+
+def test_zif_stays_on_plan_without_unexplained_force() -> None:
+    zif = ZmpImpedanceFeedback(mass=120.0)
+    for _ in range(2000):
+        cmd = zif.update(_signals())
+    np.testing.assert_array_equal(zif.delta, 0.0)
+    np.testing.assert_array_equal(cmd.com_ref, [0.0, 0.0, 0.99])
+
+
+def test_zif_force_estimate_is_the_pendulum_force_balance() -> None:
+    """F̂ = m c̈_s - m ω² (c - p): a ZMP 1 cm behind a still CoM means m ω² 0.01 N forward."""
+    zif = ZmpImpedanceFeedback(mass=120.0)
+    s = _signals(zmp=np.array([-0.01, 0.0]))
+    np.testing.assert_allclose(zif.force_estimate(s), [-120.0 * OMEGA**2 * 0.01, 0.0])
+    s = _signals(com_acceleration=np.array([0.5, -0.2, 0.0]), zmp=np.array([np.nan, np.nan]))
+    np.testing.assert_array_equal(zif.force_estimate(s), 0.0)
+
+
+def test_zif_settles_at_force_over_stiffness() -> None:
+    """A steady unexplained force F shifts the CoM reference by F / K_v, in its direction."""
+    zif = ZmpImpedanceFeedback(mass=120.0, frequency=0.5)
+    force = 50.0
+    # c̈_s chosen so that F̂ = m c̈_s = 50 N along x with the ZMP under the CoM.
+    s = _signals(com_acceleration=np.array([force / 120.0, 0.0, 0.0]))
+    for _ in range(20000):
+        zif.update(s)
+    np.testing.assert_allclose(zif.delta, [force / zif.K_v, 0.0], rtol=1e-3)
+    assert zif.delta[0] > 0
+
+
+def test_bac_desired_zmp_follows_the_dcm_error() -> None:
+    """p_d = p_ref + (1 + k_ξ/ω)(ξ - ξ_ref), ξ = c + ċ/ω."""
+    bac = AdmittanceFeedback(mass=120.0, k_dcm=2.0)
+    s = _signals(com_velocity=np.array([0.1, 0.0, 0.0]), zmp=np.array([0.0, 0.0]))
+    cmd = bac.update(s)
+    expected = (1.0 + 2.0 / OMEGA) * 0.1 / OMEGA
+    np.testing.assert_allclose(cmd.diagnostics["bac_zmp_desired"], [expected, 0.0])
+    # The measured ZMP is behind the desired one: the CoM reference slows (moves back).
+    assert cmd.diagnostics["bac_shift"][0] < 0
+
+
+def test_bac_double_support_force_share_follows_the_desired_zmp() -> None:
+    bac = AdmittanceFeedback(mass=120.0)
+    on_left = _signals(single_support=False, zmp_ref=np.array([0.0, 0.088]))
+    assert bac.update(on_left).force_share == pytest.approx(1.0)
+    middle = _signals(single_support=False)
+    assert AdmittanceFeedback(mass=120.0).update(middle).force_share == pytest.approx(0.5)
+    assert AdmittanceFeedback(mass=120.0).update(_signals()).force_share is None
+
+
+def test_com_level_keeps_lateral_row_in_single_support_only() -> None:
+    zif = ZmpImpedanceFeedback(mass=120.0)
+    assert zif.update(_signals(single_support=True)).levels[0].tasks[0].mask == (
+        True,
+        True,
+        True,
+    )
+    assert zif.update(_signals(single_support=False)).levels[0].tasks[0].mask == (
+        True,
+        False,
+        True,
+    )
+
+
+def test_cmc_rows_are_the_centroidal_momentum_rates(model: RobotModel) -> None:
+    """Linear: A_G v̇ = m (c̈_ref + K_p e + K_d ė) - Ȧ_G v; angular: A_G v̇ = -K_L L - Ȧ_G v."""
+    rng = np.random.default_rng(3)
+    q = standing_pose(model)
+    v = rng.normal(0.0, 0.3, model.nv)
+    kin = compute(model, q, v, ["l_sole"])
+    A_G, Adot_v = centroidal_map(model, q, v)
+    ctx = TaskContext(model, q, v, kin, 0, (A_G, Adot_v))
+    cmc = MomentumFeedback(mass=model.total_mass, kp_com=100.0, kd_com=20.0, k_angular=10.0)
+    s = _signals(
+        com=kin.com,
+        com_velocity=kin.J_com @ v,
+        com_ref=kin.com + np.array([0.01, -0.02, 0.0]),
+        single_support=False,
+    )
+    cmd = cmc.update(s)
+    A, b = cmd.levels[0].tasks[0].equations(ctx)
+    e, ed = np.array([0.01, -0.02, 0.0]), -kin.J_com @ v
+    rate = model.total_mass * (100.0 * e + 20.0 * ed)
+    np.testing.assert_allclose(A, A_G[[0, 2]])
+    np.testing.assert_allclose(b, rate[[0, 2]] - Adot_v[[0, 2]])
+    A, b = cmd.lower_levels[0].tasks[0].equations(ctx)
+    np.testing.assert_allclose(A, A_G[3:5])
+    np.testing.assert_allclose(b, -10.0 * (A_G[3:5] @ v) - Adot_v[3:5])
+
+
+def test_consistent_rhs_projects_onto_the_range() -> None:
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(12, 4)) @ rng.normal(size=(4, 14))  # rank 4
+    b = rng.normal(size=12)
+    p = consistent_rhs(J, b)
+    x = np.linalg.lstsq(J, p, rcond=None)[0]
+    np.testing.assert_allclose(J @ x, p, atol=1e-12)
+    consistent = J @ rng.normal(size=14)
+    np.testing.assert_allclose(consistent_rhs(J, consistent), consistent, atol=1e-12)
+    assert np.linalg.norm(b - p) > 0.1  # a generic b is not in the range
+
+
+def test_released_sole_keeps_forces_but_not_the_stance_rows(model: RobotModel) -> None:
+    contacts = {f: FlatFootContact(f) for f in ("l_sole", "r_sole")}
+    wbc = WholeBodyQP(model, contacts, solver="cascade:daqp")
+    q, v = standing_pose(model), np.zeros(model.nv)
+    kin = compute(model, q, v, list(wbc.frames))
+    M = np.eye(model.nv)
+    level, Jc = wbc.physics_level(M, np.zeros(model.nv), kin, q, v, list(contacts))
+    assert level.A.shape[0] == 6 + 12 and Jc.shape[0] == 24
+    contacts["r_sole"].ramp_to(0.0)
+    assert contacts["r_sole"].releasing and contacts["r_sole"].weight == 1.0
+    level, Jc = wbc.physics_level(M, np.zeros(model.nv), kin, q, v, list(contacts))
+    assert level.A.shape[0] == 6 + 6 and Jc.shape[0] == 24
+    contacts["r_sole"].advance(1.0)
+    assert contacts["r_sole"].weight == 0.0 and not contacts["r_sole"].releasing
