@@ -43,11 +43,12 @@ RANK_TOL = 1e-4  # relative singular-value threshold of the null-space basis
 FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
 PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
-PROX_ITERATIONS = 4
+PROX_ITERATIONS = 30
 ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the solution
 # Held rows get this much more room in the QP of a solver that is accurate only to about
 # its tolerance (OSQP, ProxQP): otherwise an active held row makes them report infeasible.
 _MARGIN = {"osqp": 1e-8, "proxqp": 1e-8, "daqp": 0.0}
+_HELD_RETRY = (1e-8, 1e-7)  # held-row margins tried after a level's QP is reported infeasible
 _TIGHT = {
     "osqp": {
         "eps_abs": 1e-9,
@@ -146,7 +147,8 @@ class HQPResult:
     Attributes:
         x: the solution (NaN when the solver returned nothing).
         residuals: one :class:`LevelResidual` per level, in order.
-        status: ``"optimal"`` or a description of the failure.
+        status: ``"optimal"``, ``"cascade:<solver> skipped level k"`` (see ``usable``) or a
+            description of the failure.
         solve_time: wall time of the solve, s.
         solver: the back-end used.
         active: per level, the indices of its inequality rows at a bound (within 1e-9).
@@ -162,6 +164,16 @@ class HQPResult:
     @property
     def ok(self) -> bool:
         return self.status == "optimal"
+
+    @property
+    def usable(self) -> bool:
+        """Level 0 was solved (and so every level not skipped): ``x`` can be applied.
+
+        A cascade whose QP at some lower level is reported infeasible leaves that level
+        out (status ``"cascade:… skipped level k"``) and goes on below; its solution
+        still meets every level it did not skip as a strict hierarchy would.
+        """
+        return bool(np.all(np.isfinite(self.x))) and (self.ok or " skipped level " in self.status)
 
 
 def _violation(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -327,6 +339,7 @@ def _solve_cascade(
     x = np.zeros(n)
     Z = np.eye(n)
     held = (np.zeros((0, n)), np.zeros(0), np.zeros(0))
+    skipped: list[int] = []
     for k, (A, b, C, lower, upper) in enumerate(parts):
         r, m = Z.shape[1], len(lower)
         if r == 0:
@@ -348,10 +361,22 @@ def _solve_cascade(
             G = np.vstack(
                 (np.hstack((G_own, -slack)), np.hstack((G_held, np.zeros((len(h_held), m)))))
             )
-            h_held = h_held + _MARGIN[solver]  # room for a first-order solver's accuracy
-            z = _proximal_qp(P, q, G, np.concatenate((h_own, h_held)), r, solver)
+            for margin in (_MARGIN[solver], *_HELD_RETRY):
+                # Room for a first-order solver's accuracy; then, at a degenerate vertex
+                # where the held rows' round-off makes the QP look infeasible, a little
+                # more (still far below FIX_TOL).
+                h = np.concatenate((h_own, h_held + margin))
+                z = _proximal_qp(P, q, G, h, r, solver)
+                if z is not None:
+                    break
             if z is None:
-                return x, f"cascade:{solver} failed at level {k}"
+                if k == 0:
+                    return x, f"cascade:{solver} failed at level 0"
+                # This level's QP is reported infeasible although the levels above are
+                # met (a degenerate vertex): leave the level out, keep what the levels
+                # above decided, and let the levels below use the same freedom.
+                skipped.append(k)
+                continue
         x = x + Z @ z
         # Fix what this level decided: its equality rows and its violated rows (their
         # optimal violations are unique); keep its satisfied rows as inequalities.
@@ -365,6 +390,8 @@ def _solve_cascade(
             np.concatenate((held[1], lower[keep] - slack)),
             np.concatenate((held[2], upper[keep] + slack)),
         )
+    if skipped:
+        return x, f"cascade:{solver} skipped level {', '.join(map(str, skipped))}"
     return x, "optimal"
 
 

@@ -19,7 +19,8 @@ awaited):
 4. **Stack** (level 0 is physics, :mod:`coex_ctrl.wbc`):
 
    1. feet: the swing sole's x, z, roll and pitch (its y follows: with the sole flat the
-      leg is rigid in the frontal plane; its yaw is the stance foot's: no hip yaw);
+      leg is rigid in the frontal plane; its yaw is the stance foot's: no hip yaw), and
+      the sole being released held still;
    2. CoM (ZIF, BAC) or centroidal momentum rate (CMC): x and z always, y only in single
       support, where pelvis roll about the stance hip A/A moves it;
    3. torso: pelvis roll and pitch upright (damped), below the CoM so the roll gives;
@@ -82,6 +83,7 @@ class WalkingConfig:
         sole_damping: velocity damping of the stance-sole rows, 1/s (see WholeBodyQP).
         lateral_cop: nominal lateral CoP in single support, m from the stance sole centre
             towards the walk's centre line (the sole's inner edge is at its half width).
+        lateral_cop_reach: farthest the commanded lateral CoP goes from the inner edge, m.
         max_delay: longest wait for a late touchdown before the contact is forced, s.
         preview_time: preview horizon of the CoM servo, s.
         mu: friction coefficient of the contacts.
@@ -106,6 +108,7 @@ class WalkingConfig:
     touchdown_depth: float = 0.005
     sole_damping: float = 20.0
     lateral_cop: float = 0.063
+    lateral_cop_reach: float = 0.03
     max_delay: float = 0.15
     preview_time: float = 1.6
     mu: float = 0.7
@@ -177,7 +180,7 @@ class WalkingController:
         self.last_tau: np.ndarray | None = None
         self.blend = 1.0
         self.failures = 0
-        self.com_acceleration = np.zeros(3)
+        self.skips = 0
 
     # -- set-up -------------------------------------------------------------------------
 
@@ -290,7 +293,7 @@ class WalkingController:
         c, s = np.cosh(w * T), np.sinh(w * T)
         p = (-a - u * c - ud * s / w) / (1.0 - c)
         inner = self.half_width - self.contacts["l_sole"].half_width
-        p = float(np.clip(p, inner + 0.002, self.half_width))
+        p = float(np.clip(p, inner + 0.002, inner + self.config.lateral_cop_reach))
         udd = w**2 * (u - p)
         return y, yd, sign * udd, self.y_mid + sign * p
 
@@ -350,7 +353,6 @@ class WalkingController:
             single_support=phase != "double",
             omega=self.omega,
             soles=np.array([kin.pos["l_sole"][:2], kin.pos["r_sole"][:2]]),
-            com_acceleration=self.com_acceleration,
         )
         centroidal = self.feedback.update(signals)
         levels += centroidal.levels
@@ -360,17 +362,18 @@ class WalkingController:
         levels.append(TaskLevel("forces", [self.forces]))
         self.forces.reference = self._force_reference(centroidal.force_share)
         result = self.wbc.solve(state.q, state.v, levels, kin=kin)
-        ok = result.hqp.ok and np.all(np.isfinite(result.tau))
+        ok = result.hqp.usable and np.all(np.isfinite(result.tau))
         if ok:
             tau = result.tau
             self.last_tau, self.blend = tau, 1.0
-            self.com_acceleration = kin.J_com @ result.vdot + kin.Jdot_v_com
+            self.skips += not result.hqp.ok
         else:
             self.failures += 1
             tau = self._safe_torques(state)
         diagnostics = {
-            "qp_status": 0 if ok else 1,
+            "qp_status": 0 if result.hqp.ok else 2 if ok else 1,
             "qp_failed": self.failures,
+            "qp_skipped": self.skips,
             "phase": PHASES[phase],
             "plan_delay": self.delay,
             "steps_done": self.step_index,

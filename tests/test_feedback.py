@@ -39,7 +39,6 @@ def _signals(**changes) -> FeedbackSignals:
         single_support=True,
         omega=OMEGA,
         soles=np.array([[0.0, 0.088], [0.0, -0.088]]),
-        com_acceleration=np.zeros(3),
     )
     return FeedbackSignals(**(base | changes))
 
@@ -55,7 +54,7 @@ def test_make_feedback_names_the_choices() -> None:
         make_feedback("lqr", 100.0, 100.0, 20.0)
 
 
-def test_zif_stays_on_plan_without_unexplained_force() -> None:
+def test_zif_stays_on_plan_without_zmp_error() -> None:
     zif = ZmpImpedanceFeedback(mass=120.0)
     for _ in range(2000):
         cmd = zif.update(_signals())
@@ -63,25 +62,21 @@ def test_zif_stays_on_plan_without_unexplained_force() -> None:
     np.testing.assert_array_equal(cmd.com_ref, [0.0, 0.0, 0.99])
 
 
-def test_zif_force_estimate_is_the_pendulum_force_balance() -> None:
-    """F̂ = m c̈_s - m ω² (c - p): a ZMP 1 cm behind a still CoM means m ω² 0.01 N forward."""
-    zif = ZmpImpedanceFeedback(mass=120.0)
-    s = _signals(zmp=np.array([-0.01, 0.0]))
-    np.testing.assert_allclose(zif.force_estimate(s), [-120.0 * OMEGA**2 * 0.01, 0.0])
-    s = _signals(com_acceleration=np.array([0.5, -0.2, 0.0]), zmp=np.array([np.nan, np.nan]))
-    np.testing.assert_array_equal(zif.force_estimate(s), 0.0)
-
-
-def test_zif_settles_at_force_over_stiffness() -> None:
-    """A steady unexplained force F shifts the CoM reference by F / K_v, in its direction."""
-    zif = ZmpImpedanceFeedback(mass=120.0, frequency=0.5)
-    force = 50.0
-    # c̈_s chosen so that F̂ = m c̈_s = 50 N along x with the ZMP under the CoM.
-    s = _signals(com_acceleration=np.array([force / 120.0, 0.0, 0.0]))
-    for _ in range(20000):
+def test_zif_settles_at_compliance_times_the_zmp_error() -> None:
+    """A steady ZMP error e shifts the CoM reference by G e, in the error's direction."""
+    zif = ZmpImpedanceFeedback(mass=120.0, compliance=0.2)
+    s = _signals(zmp=np.array([0.01, -0.02]))
+    for _ in range(30000):
         zif.update(s)
-    np.testing.assert_allclose(zif.delta, [force / zif.K_v, 0.0], rtol=1e-3)
-    assert zif.delta[0] > 0
+    np.testing.assert_allclose(zif.delta, [0.002, -0.004], rtol=1e-3)
+
+
+def test_zif_ignores_a_missing_zmp_and_refuses_a_unit_loop_gain() -> None:
+    zif = ZmpImpedanceFeedback(mass=120.0)
+    zif.update(_signals(zmp=np.array([np.nan, np.nan])))
+    np.testing.assert_array_equal(zif.delta, 0.0)
+    with pytest.raises(ValueError, match="compliance"):
+        ZmpImpedanceFeedback(mass=120.0, compliance=1.0)
 
 
 def test_bac_desired_zmp_follows_the_dcm_error() -> None:

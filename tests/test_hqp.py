@@ -543,3 +543,48 @@ def test_non_finite_input_is_never_reported_optimal(backend: str, bad: float) ->
     assert result.status != "optimal" or np.all(np.isfinite(result.x)), (
         f"{backend}: status 'optimal' with x = {result.x}"
     )
+
+
+def test_cascade_skips_a_level_its_qp_calls_infeasible(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A lower level's QP reported infeasible is left out; the levels above and below
+    are still met, and the result is flagged usable but not optimal."""
+    levels = [
+        Level(C=np.array([[1.0, 0.0, 0.0]]), upper=[1.0]),  # x0 <= 1
+        Level(np.array([[1.0, 0.0, 0.0]]), [2.0]),  # x0 = 2: QP (breaks level 0)
+        Level(np.array([[0.0, 1.0, 0.0]]), [3.0]),  # x1 = 3: least squares
+    ]
+    monkeypatch.setattr(hqp, "_proximal_qp", lambda *args, **kwargs: None)
+    result = hqp.solve(levels, "cascade:daqp")
+    assert result.status == "cascade:daqp skipped level 1"
+    assert result.usable and not result.ok
+    np.testing.assert_allclose(result.x, [0.0, 3.0, 0.0], atol=1e-12)
+    failed = hqp.solve([Level(C=np.array([[1.0, 0.0, 0.0]]), lower=[1.0], upper=[2.0])] * 2)
+    assert failed.ok  # native DAQP, untouched by the patch
+
+
+def test_cascade_meets_a_feasible_single_support_physics_level() -> None:
+    """Level 0 of a walking tick (wearer 2, left single support, the stance sole's inner
+    edge loaded; tests/data/single_support_physics.npz): an LP (HiGHS) finds it feasible,
+    so the cascade must meet its equalities exactly. With four proximal iterations it
+    left a residual of 5e-6 and the levels below failed."""
+    from pathlib import Path
+
+    from scipy.optimize import linprog
+
+    data = np.load(Path(__file__).parent / "data" / "single_support_physics.npz")
+    A, b, C, lower, upper = (data[k] for k in ("A", "b", "C", "lower", "upper"))
+    hi, lo = np.isfinite(upper), np.isfinite(lower)
+    lp = linprog(
+        np.zeros(A.shape[1]),
+        A_ub=np.vstack((C[hi], -C[lo])),
+        b_ub=np.concatenate((upper[hi], -lower[lo])),
+        A_eq=A,
+        b_eq=b,
+        bounds=[(None, None)] * A.shape[1],
+        method="highs",
+    )
+    assert lp.status == 0
+    result = hqp.solve([Level(A, b, C, lower, upper)], "cascade:daqp")
+    assert result.ok
+    assert result.residuals[0].equality < 1e-9
+    assert result.residuals[0].inequality < 1e-8

@@ -30,7 +30,6 @@ class FeedbackSignals:
         single_support: one foot on the ground (the CoM's y can move only then).
         omega: natural frequency of the linear inverted pendulum, sqrt(g / z), rad/s.
         soles: (2, 2) (x, y) of the left and right sole centres, m.
-        com_acceleration: (3,) the CoM acceleration of the stack's last solution, m/s².
     """
 
     t: float
@@ -45,7 +44,6 @@ class FeedbackSignals:
     single_support: bool
     omega: float
     soles: np.ndarray
-    com_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def zmp_error(self) -> np.ndarray:
         """(2,) measured minus reference ZMP, m; zero when no ZMP is measured."""
