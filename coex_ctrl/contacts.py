@@ -66,6 +66,11 @@ class FlatFootContact:
         return np.array([[a, b, 0.0], [a, -b, 0.0], [-a, -b, 0.0], [-a, b, 0.0]])
 
     @property
+    def target(self) -> float:
+        """The weight the ramp is heading for (0: being removed, 1: being added)."""
+        return self._target
+
+    @property
     def releasing(self) -> bool:
         """Ramping out: the sole still carries force but is no longer held by physics."""
         return self._target < self.weight

@@ -80,6 +80,8 @@ class WalkingConfig:
         descent_speed: how fast a late swing foot keeps descending, m/s.
         touchdown_depth: the swing path ends this far below the ground, m, so that the
             sole lands (and its sensor reports contact) by the planned time.
+        sensor_ticks: consecutive ticks a foot sensor must contradict a stance contact
+            before it is released (or taken back).
         sole_damping: velocity damping of the stance-sole rows, 1/s (see WholeBodyQP).
         lateral_cop: nominal lateral CoP in single support, m from the stance sole centre
             towards the walk's centre line (the sole's inner edge is at its half width).
@@ -106,6 +108,7 @@ class WalkingConfig:
     ramp_time: float = 0.05
     descent_speed: float = 0.1
     touchdown_depth: float = 0.005
+    sensor_ticks: int = 5
     sole_damping: float = 20.0
     lateral_cop: float = 0.063
     lateral_cop_reach: float = 0.03
@@ -130,7 +133,7 @@ class WalkingController:
     ) -> None:
         self.model = model
         self.config = cfg = config or WalkingConfig()
-        if cfg.solver == "daqp":
+        if cfg.solver == "daqp" and cfg.torso_damping > 0:
             raise ValueError(
                 "WalkingConfig: the torso level is damped; DAQP's native hierarchy has no "
                 "damping: use a cascade back-end (cascade:daqp, cascade:osqp, cascade:proxqp)"
@@ -149,15 +152,23 @@ class WalkingController:
             with_centroidal=self.feedback.needs_centroidal,
             sole_damping=cfg.sole_damping,
         )
+        self.swing_mask = (True, True, True, False, True, False)
         self.swing = FramePoseTask(
             "l_sole",
             kp_position=cfg.kp_swing,
             kd_position=cfg.kd_swing,
             kp_orientation=cfg.kp_swing,
             kd_orientation=cfg.kd_swing,
-            mask=(True, False, True, True, True, False),
+            mask=self.swing_mask,
         )
-        # A sole being released is held by a task, its velocity damped to zero.
+        self.swing_roll = FramePoseTask(
+            "l_sole",
+            kp_orientation=cfg.kp_swing,
+            kd_orientation=cfg.kd_swing,
+            mask=(False, False, False, True, False, False),
+        )
+        # A sole out of the physics level but not swinging (being released before liftoff,
+        # or lost by its sensor) has its motion damped out.
         self.release = {
             f: FramePoseTask(f, kp_position=0.0, kp_orientation=0.0) for f in SOLE.values()
         }
@@ -176,6 +187,7 @@ class WalkingController:
         self.step_index = 0  # the next step to take
         self.swinging: str | None = None  # side in the air
         self.swing_path = None
+        self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
         self.landed: dict[int, np.ndarray] = {}  # step index -> (3,) touchdown sole position
         self.last_tau: np.ndarray | None = None
         self.blend = 1.0
@@ -200,6 +212,7 @@ class WalkingController:
         self.heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.torso.rotation = self.heading
         self.swing.rotation = self.heading
+        self.swing_roll.rotation = self.heading
         self.omega = float(np.sqrt(-self.model.gravity[2] / (self.com_height - self.ground)))
         self.preview = PreviewController(
             self.com_height - self.ground, cfg.dt, preview_time=cfg.preview_time
@@ -245,7 +258,7 @@ class WalkingController:
                 self.swing_path = swing_trajectory(
                     p0, p1, step.t_liftoff, step.t_touchdown, cfg.clearance
                 )
-                self.swing.frame = SOLE[step.side]
+                self.swing.frame = self.swing_roll.frame = SOLE[step.side]
         elif self.swinging is not None:
             step = steps[self.step_index]
             sole = SOLE[step.side]
@@ -261,9 +274,35 @@ class WalkingController:
                 self.swinging = None
                 self.swing_path = None
                 self.step_index += 1
+        self._follow_sensors(state, tau)
         for c in self.contacts.values():
             c.advance(cfg.dt)
         return tau
+
+    def _follow_sensors(self, state: State, tau: float) -> None:
+        """A planned stance sole that its sensor sees off the ground (a touchdown that
+        rolled the robot onto the new foot) is released, and taken back once it touches
+        again; each change needs ``sensor_ticks`` consecutive readings."""
+        plan = self.plan
+        upcoming = plan.steps[self.step_index] if self.step_index < len(plan.steps) else None
+        for side, sole in SOLE.items():
+            planned_release = (
+                upcoming is not None
+                and upcoming.side == side
+                and (tau >= upcoming.t_liftoff - self.config.ramp_time)
+            )
+            if side == self.swinging or planned_release:
+                self.disagree[sole] = 0
+                continue
+            contact = self.contacts[sole]
+            held = contact.target > 0.0
+            if state.feet[sole].contact != held:
+                self.disagree[sole] += 1
+            else:
+                self.disagree[sole] = 0
+            if self.disagree[sole] >= self.config.sensor_ticks:
+                contact.ramp_to(0.0 if held else 1.0)
+                self.disagree[sole] = 0
 
     def _lateral(
         self, tau: float, stance: str, y: float, yd: float
@@ -297,6 +336,11 @@ class WalkingController:
         udd = w**2 * (u - p)
         return y, yd, sign * udd, self.y_mid + sign * p
 
+    def _holds(self, sole: str) -> bool:
+        """The physics level holds this sole still (in contact, not being released)."""
+        contact = self.contacts[sole]
+        return contact.weight > 0.0 and not contact.releasing
+
     def phase(self) -> str:
         """ "double", or the side of the single support."""
         if self.swinging is None:
@@ -318,16 +362,21 @@ class WalkingController:
         self._advance_servo(zmp_now, window)
         phase = self.phase()
         levels: list[TaskLevel] = []
-        feet = [self.release[f] for f, c in self.contacts.items() if c.releasing and c.weight > 0.0]
+        swinging = SOLE.get(self.swinging)
+        feet = []
+        for f, c in self.contacts.items():
+            if c.target == 0.0 and f != swinging:
+                feet.append(self.release[f])
         if self.swinging is not None:
             pos, vel, acc = self.swing_path(tau_plan)
             if tau_plan > self.plan.steps[self.step_index].t_touchdown:
                 overtime = tau_plan - self.plan.steps[self.step_index].t_touchdown
                 pos = pos - np.array([0.0, 0.0, cfg.descent_speed * overtime])
                 vel = np.array([0.0, 0.0, -cfg.descent_speed])
-            self.swing.position = pos
-            self.swing.velocity = np.concatenate((vel, np.zeros(3)))
-            self.swing.acceleration = np.concatenate((acc, np.zeros(3)))
+            for task in (self.swing, self.swing_roll):
+                task.position = pos
+                task.velocity = np.concatenate((vel, np.zeros(3)))
+                task.acceleration = np.concatenate((acc, np.zeros(3)))
             feet.append(self.swing)
         if feet:
             levels.append(TaskLevel("feet", feet))
@@ -336,10 +385,21 @@ class WalkingController:
         com_acc = np.array([*self.servo[2], 0.0])
         com_velocity = kin.J_com @ state.v
         lateral_cop = np.nan
-        if phase != "double":
-            com_ref[1], com_vel[1], com_acc[1], lateral_cop = self._lateral(
-                tau_plan, phase, kin.com[1], com_velocity[1]
-            )
+        loaded = [side for side, f in SOLE.items() if self._holds(f)]
+        single = len(loaded) == 1
+        if single:
+            stance = loaded[0]
+            upcoming = self.plan.steps[min(self.step_index, len(self.plan.steps) - 1)]
+            if phase != "double" or (
+                upcoming.side != stance
+                and self.step_index < len(self.plan.steps)
+                and tau_plan >= upcoming.t_liftoff - cfg.ramp_time
+            ):
+                com_ref[1], com_vel[1], com_acc[1], lateral_cop = self._lateral(
+                    tau_plan, stance, kin.com[1], com_velocity[1]
+                )
+            else:  # a stance sole lost contact: damp the sideways motion out
+                com_ref[1], com_vel[1], com_acc[1] = kin.com[1], 0.0, 0.0
         signals = FeedbackSignals(
             t=state.t,
             dt=cfg.dt,
@@ -350,12 +410,14 @@ class WalkingController:
             com_ref=com_ref,
             com_velocity_ref=com_vel,
             com_acceleration_ref=com_acc,
-            single_support=phase != "double",
+            single_support=single,
             omega=self.omega,
             soles=np.array([kin.pos["l_sole"][:2], kin.pos["r_sole"][:2]]),
         )
         centroidal = self.feedback.update(signals)
         levels += centroidal.levels
+        if self.swinging is not None:
+            levels.append(TaskLevel("swing_roll", [self.swing_roll]))
         levels.append(TaskLevel("torso", [self.torso], damping=cfg.torso_damping))
         levels += centroidal.lower_levels
         levels.append(TaskLevel("posture", [self.posture]))

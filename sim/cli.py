@@ -127,7 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="run a scenario file (TOML) headless")
     p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/stand.toml")
     p.add_argument("--wearer", help='study wearer id (1-12) or "nominal" (overrides the file)')
-    p.add_argument("--controller", help="controller name (overrides the file)")
+    p.add_argument(
+        "--controller", help="pd, balance, or a walking feedback zif, bac, cmc (overrides the file)"
+    )
     p.add_argument("--duration", type=float, help="simulated time, s (overrides the file)")
     p.add_argument(
         "--log",

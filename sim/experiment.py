@@ -12,9 +12,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from coex_ctrl.controller import BalanceConfig, BalanceController
+from coex_ctrl.feedback import FEEDBACKS
+from coex_ctrl.gait import GaitParameters
 from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
+from coex_ctrl.walking import WalkingConfig, WalkingController
 from sim.log import write_rrd
 from sim.metrics import compute_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
@@ -75,6 +78,31 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             dt=1.0 / scenario.control.rate_hz,
         )
         return BalanceController(model, q_ref, config)
+    if c.name in FEEDBACKS:
+        g = scenario.gait
+        gait = GaitParameters(
+            step_length=g.step_length,
+            step_period=g.step_period,
+            double_support_ratio=g.double_support_ratio,
+            n_steps=g.n_steps,
+            t_start=g.t_start,
+            first_swing=g.first_swing,
+        )
+        config = WalkingConfig(
+            gait=gait,
+            feedback=c.name,
+            clearance=g.clearance,
+            kp_com=c.kp_com,
+            kd_com=c.kd_com,
+            kp_torso=c.kp_torso,
+            kd_torso=c.kd_torso,
+            kp_posture=c.kp_posture,
+            kd_posture=c.kd_posture,
+            mu=c.mu,
+            solver=c.solver,
+            dt=1.0 / scenario.control.rate_hz,
+        )
+        return WalkingController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")
 
 

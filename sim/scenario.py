@@ -51,7 +51,11 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
 
 @dataclass(frozen=True)
 class ControllerSection:
-    name: str = _f("pd", "controller name", choices=("pd", "balance"))
+    name: str = _f(
+        "pd",
+        'controller: "pd", "balance", or a walking feedback "zif", "bac", "cmc"',
+        choices=("pd", "balance", "zif", "bac", "cmc"),
+    )
     model_wearer: str | int = _f(
         "simulated", 'wearer of the controller\'s model: "simulated", "nominal" or a study id'
     )
@@ -59,16 +63,29 @@ class ControllerSection:
     kd: float = _f(100.0, "pd: joint damping, N m s/rad", 0.0, 1e4)
     solver: str = _f(
         "cascade:daqp",
-        "balance: HQP back-end",
+        "balance, walking: HQP back-end",
         choices=("cascade:daqp", "cascade:osqp", "cascade:proxqp"),
     )
-    kp_com: float = _f(100.0, "balance: CoM stiffness, 1/s^2", 0.0, 1e4)
-    kd_com: float = _f(20.0, "balance: CoM damping, 1/s", 0.0, 1e3)
-    kp_torso: float = _f(100.0, "balance: torso orientation stiffness, 1/s^2", 0.0, 1e4)
-    kd_torso: float = _f(20.0, "balance: torso orientation damping, 1/s", 0.0, 1e3)
-    kp_posture: float = _f(25.0, "balance: joint posture stiffness, 1/s^2", 0.0, 1e4)
-    kd_posture: float = _f(10.0, "balance: joint posture damping, 1/s", 0.0, 1e3)
-    mu: float = _f(0.7, "balance: friction coefficient the controller assumes", 0.05, 3.0)
+    kp_com: float = _f(100.0, "balance, walking: CoM stiffness, 1/s^2", 0.0, 1e4)
+    kd_com: float = _f(20.0, "balance, walking: CoM damping, 1/s", 0.0, 1e3)
+    kp_torso: float = _f(100.0, "balance, walking: torso orientation stiffness, 1/s^2", 0.0, 1e4)
+    kd_torso: float = _f(20.0, "balance, walking: torso orientation damping, 1/s", 0.0, 1e3)
+    kp_posture: float = _f(25.0, "balance, walking: joint posture stiffness, 1/s^2", 0.0, 1e4)
+    kd_posture: float = _f(10.0, "balance, walking: joint posture damping, 1/s", 0.0, 1e3)
+    mu: float = _f(0.7, "balance, walking: friction coefficient the controller assumes", 0.05, 3.0)
+
+
+@dataclass(frozen=True)
+class GaitSection:
+    step_length: float = _f(0.193, "walking: forward distance between footprints, m", 0.0, 0.6)
+    step_period: float = _f(0.6, "walking: double support + swing, s", 0.2, 5.0)
+    double_support_ratio: float = _f(
+        0.45, "walking: fraction of the step period in double support", 0.05, 0.95
+    )
+    n_steps: int = _f(10, "walking: number of steps", 1, 1000)
+    t_start: float = _f(2.75, "walking: quiet double stance before the first step, s", 0.0, 100.0)
+    first_swing: str = _f("left", "walking: the foot that swings first", choices=("left", "right"))
+    clearance: float = _f(0.04, "walking: swing-foot height at mid-swing, m", 0.0, 0.2)
 
 
 @dataclass(frozen=True)
@@ -125,6 +142,7 @@ class Scenario:
     fall_height: float = _f(0.5, "a fall when the pelvis drops below, m", 0.0, 2.0)
     push_schedule: str = _f("none", "ready-made pushes", choices=("none", "paper"))
     controller: ControllerSection = field(default_factory=ControllerSection)
+    gait: GaitSection = field(default_factory=GaitSection)
     world: WorldSection = field(default_factory=WorldSection)
     control: ControlSection = field(default_factory=ControlSection)
     sensors: SensorsSection = field(default_factory=SensorsSection)
