@@ -82,6 +82,8 @@ class WalkingConfig:
             sole lands (and its sensor reports contact) by the planned time.
         sensor_ticks: consecutive ticks a foot sensor must contradict a stance contact
             before it is released (or taken back).
+        min_single_support, max_single_support, min_double_support: bounds of the
+            lateral liftoff timing (:meth:`WalkingController._liftoff_time`), s.
         sole_damping: velocity damping of the stance-sole rows, 1/s (see WholeBodyQP).
         lateral_cop: nominal lateral CoP in single support, m from the stance sole centre
             towards the walk's centre line (the sole's inner edge is at its half width).
@@ -109,6 +111,9 @@ class WalkingConfig:
     descent_speed: float = 0.1
     touchdown_depth: float = 0.005
     sensor_ticks: int = 5
+    min_single_support: float = 0.22
+    max_single_support: float = 0.45
+    min_double_support: float = 0.08
     sole_damping: float = 20.0
     lateral_cop: float = 0.063
     lateral_cop_reach: float = 0.03
@@ -187,8 +192,11 @@ class WalkingController:
         self.step_index = 0  # the next step to take
         self.swinging: str | None = None  # side in the air
         self.swing_path = None
+        self.liftoff: dict[int, float] = {}  # step index -> liftoff plan time, once fixed
+        self.next_liftoff = 0.0
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
-        self.landed: dict[int, np.ndarray] = {}  # step index -> (3,) touchdown sole position
+        self.landed: dict[int, np.ndarray] = {}  # step index -> (3,) sole at touchdown, m
+        self.landing_error = np.nan  # of the last touchdown, m
         self.last_tau: np.ndarray | None = None
         self.blend = 1.0
         self.failures = 0
@@ -249,15 +257,20 @@ class WalkingController:
         if self.swinging is None and self.step_index < len(steps):
             step = steps[self.step_index]
             contact = self.contacts[SOLE[step.side]]
-            if tau >= step.t_liftoff - cfg.ramp_time:
+            if self.step_index not in self.liftoff:
+                t_lift = self._liftoff_time(step, kin.com[1], kin.J_com[1] @ state.v)
+                if tau < t_lift - cfg.ramp_time:
+                    self.next_liftoff = t_lift
+                else:  # the ramp starts: the liftoff time is fixed
+                    self.liftoff[self.step_index] = self.next_liftoff = t_lift
+            t_lift = self._t_liftoff(self.step_index)
+            if tau >= t_lift - cfg.ramp_time:
                 contact.ramp_to(0.0)
-            if contact.weight == 0.0 and tau >= step.t_liftoff:
+            if contact.weight == 0.0 and tau >= t_lift:
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
                 p1 = np.array([*step.position, self.ground - cfg.touchdown_depth])
-                self.swing_path = swing_trajectory(
-                    p0, p1, step.t_liftoff, step.t_touchdown, cfg.clearance
-                )
+                self.swing_path = swing_trajectory(p0, p1, t_lift, step.t_touchdown, cfg.clearance)
                 self.swing.frame = self.swing_roll.frame = SOLE[step.side]
         elif self.swinging is not None:
             step = steps[self.step_index]
@@ -271,6 +284,7 @@ class WalkingController:
             if (half and state.feet[sole].contact) or (late and waited >= cfg.max_delay):
                 self.contacts[sole].ramp_to(1.0)
                 self.landed[self.step_index] = kin.pos[sole].copy()
+                self.landing_error = float(np.linalg.norm(kin.pos[sole][:2] - step.position))
                 self.swinging = None
                 self.swing_path = None
                 self.step_index += 1
@@ -278,6 +292,47 @@ class WalkingController:
         for c in self.contacts.values():
             c.advance(cfg.dt)
         return tau
+
+    def _t_liftoff(self, k: int) -> float:
+        """Plan time of step k's liftoff: fixed once its ramp has started, else the
+        latest estimate (the plan's own for steps not reached yet)."""
+        if k in self.liftoff:
+            return self.liftoff[k]
+        return self.next_liftoff if k == self.step_index else self.plan.steps[k].t_liftoff
+
+    def _liftoff_time(self, step, y: float, yd: float) -> float:
+        """When to lift the swing foot, plan time: the lateral timing of the rocking.
+
+        In double support the CoM cannot move sideways, so the lateral state at liftoff
+        is the one the last touchdown left. With the CoP near the stance sole's inner
+        edge (``p``, from the centre line), the pendulum reaches the mirror image ``-a``
+        of the nominal start (see :meth:`_lateral`) after ``T`` with
+        ``p + (u - p) cosh ωT + (u̇ / ω) sinh ωT = -a``. The foot lifts ``T`` before the
+        planned touchdown: a CoM already far on the swing side (the first step starts
+        from the centre line) gets a short single support, one over the stance sole a
+        long one. ``T`` is kept within [``min_single_support``, ``max_single_support``]
+        and the double support at least ``min_double_support``.
+        """
+        cfg = self.config
+        stance = "left" if step.side == "right" else "right"
+        sign = 1.0 if stance == "left" else -1.0
+        w = self.omega
+        a = self._orbit(step)
+        p = self.half_width - self.contacts["l_sole"].half_width + 0.005
+        u, ud = sign * (y - self.y_mid), sign * yd
+        # cosh ωT (u - p) + sinh ωT u̇ / ω = -a - p, solved for T on a grid (monotone).
+        T = np.linspace(cfg.min_single_support, cfg.max_single_support, 64)
+        reach = p + (u - p) * np.cosh(w * T) + (ud / w) * np.sinh(w * T)
+        hit = np.flatnonzero(reach <= -a)
+        T_ss = T[hit[0]] if hit.size else T[-1]
+        start = step.t_liftoff - self.plan.params.double_support_time
+        return float(max(step.t_touchdown - T_ss, start + cfg.min_double_support))
+
+    def _orbit(self, step) -> float:
+        """``a``: the nominal lateral CoM offset at liftoff of the symmetric rocking, m."""
+        p0 = self.half_width - self.config.lateral_cop
+        c_s = np.cosh(self.omega * (step.t_touchdown - step.t_liftoff))
+        return float(p0 * (c_s - 1.0) / (c_s + 1.0))
 
     def _follow_sensors(self, state: State, tau: float) -> None:
         """A planned stance sole that its sensor sees off the ground (a touchdown that
@@ -289,7 +344,7 @@ class WalkingController:
             planned_release = (
                 upcoming is not None
                 and upcoming.side == side
-                and (tau >= upcoming.t_liftoff - self.config.ramp_time)
+                and tau >= self._t_liftoff(self.step_index) - self.config.ramp_time
             )
             if side == self.swinging or planned_release:
                 self.disagree[sole] = 0
@@ -324,9 +379,7 @@ class WalkingController:
         step = self.plan.steps[self.step_index]
         sign = 1.0 if stance == "left" else -1.0
         w = self.omega
-        p0 = self.half_width - self.config.lateral_cop
-        c_s = np.cosh(w * (step.t_touchdown - step.t_liftoff))
-        a = p0 * (c_s - 1.0) / (c_s + 1.0)
+        a = self._orbit(step)
         u, ud = sign * (y - self.y_mid), sign * yd
         T = max(step.t_touchdown - tau, 0.02)
         c, s = np.cosh(w * T), np.sinh(w * T)
@@ -393,7 +446,7 @@ class WalkingController:
             if phase != "double" or (
                 upcoming.side != stance
                 and self.step_index < len(self.plan.steps)
-                and tau_plan >= upcoming.t_liftoff - cfg.ramp_time
+                and tau_plan >= self._t_liftoff(self.step_index) - cfg.ramp_time
             ):
                 com_ref[1], com_vel[1], com_acc[1], lateral_cop = self._lateral(
                     tau_plan, stance, kin.com[1], com_velocity[1]
@@ -439,6 +492,7 @@ class WalkingController:
             "phase": PHASES[phase],
             "plan_delay": self.delay,
             "steps_done": self.step_index,
+            "landing_error": self.landing_error,
             "solve_time": result.timings["solve"],
             "kinematics_time": kinematics_time,
             "model_time": result.timings["model"],

@@ -230,6 +230,12 @@ def _series_stats(x: np.ndarray, scale: float) -> dict[str, float | list[float]]
     return dict(stats)
 
 
+def _inside_fraction(margin: np.ndarray) -> float | None:
+    """Fraction of the finite margins that are >= 0, or None when none is finite."""
+    finite = margin[np.isfinite(margin)]
+    return float(np.mean(finite >= 0.0)) if finite.size else None
+
+
 def _diagnostics(diagnostics: Mapping[str, np.ndarray]) -> dict[str, object]:
     """Summaries of the controller's numeric diagnostics series.
 
@@ -287,6 +293,8 @@ def compute_metrics(
     Keys:
         ``"outcome"``: the fields of ``outcome``.
         ``"scores"``: :func:`paper_scores` with its defaults (m, m, rad/s, count).
+        ``"zmp_inside_fraction"``: fraction of the samples with a measured ZMP whose margin
+            is >= 0 (the ZMP inside the support polygon), or None without any.
         ``"zmp_margin_min"``, ``"zmp_margin_mean"``: minimum and mean over the samples of
             :func:`zmp_margin` where it is defined, m.
         ``"com_tracking_rms"``: RMS of ``com - com_ref`` over the samples where
@@ -311,6 +319,7 @@ def compute_metrics(
         "scores": paper_scores(trace),
         "zmp_margin_min": _finite_min(margin),
         "zmp_margin_mean": _finite_mean(margin),
+        "zmp_inside_fraction": _inside_fraction(margin),
         "com_tracking_rms": _tracking_rms(trace.com, trace.com_ref, "xyz"),
         "zmp_tracking_rms": _tracking_rms(trace.zmp[:, :2], trace.zmp_ref[:, :2], "xy"),
         "tau_peak": {

@@ -276,6 +276,7 @@ def test_compute_metrics_margin_tracking_torques_and_diagnostics() -> None:
     assert m["scores"]["n_windows"] == 0 and m["scores"]["zmp_x_p2p"] is None
     assert m["zmp_margin_min"] == pytest.approx(0.075, abs=1e-12)
     assert m["zmp_margin_mean"] == pytest.approx(0.1, abs=1e-12)
+    assert m["zmp_inside_fraction"] == 1.0  # every margin is positive
     com = m["com_tracking_rms"]
     assert com["x"] == pytest.approx(0.01) and com["y"] == pytest.approx(0.02)
     assert com["z"] == pytest.approx(0.02) and com["norm"] == pytest.approx(0.03)
@@ -316,6 +317,7 @@ def test_write_metrics_valid_json_null_for_nan_no_temp_file(tmp_path: Path) -> N
 
     loaded = json.loads(text, parse_constant=reject)
     assert loaded == m
+    assert loaded["zmp_inside_fraction"] is None
     assert loaded["zmp_margin_min"] is None and loaded["outcome"]["fall_reason"] == (
         "pelvis below 0.5 m"
     )

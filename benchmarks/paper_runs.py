@@ -1,0 +1,111 @@
+"""The paper's 72 runs: 12 wearers x 3 controllers (ZIF, BAC, CMC) x free and pushed walks.
+
+Each run is ``scenarios/paper_free.toml`` or ``scenarios/paper_push.toml`` (20 s; the
+controller's model is the nominal wearer) for one study wearer and one controller, run
+headless in a process pool (all cores by default); each run's metrics JSON goes to
+``--out``. Prints one row per run (fall or not, QP failures and skipped levels, the paper's
+three scores, the share of samples with the ZMP inside the support polygon, the largest
+landing error) and a summary per controller and walk.
+
+Usage: python benchmarks/paper_runs.py [--wearers 1 2 ...] [--controllers zif bac cmc]
+       [--walks free push] [--duration 20] [--workers N] [--out out/paper_runs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from sim.experiment import run_scenario
+from sim.scenario import load_scenario
+from sim.subjects import study_wearers
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+WALKS = {"free": SCENARIOS / "paper_free.toml", "push": SCENARIOS / "paper_push.toml"}
+
+
+def one_run(walk: str, wearer: int, controller: str, duration: float, out: str) -> dict:
+    """Run one walk; the row's values."""
+    scenario = load_scenario(WALKS[walk])
+    scenario = scenario.replace(
+        wearer=wearer,
+        duration=duration,
+        controller=replace(scenario.controller, name=controller),
+    )
+    path = Path(out) / f"{walk}_{controller}_w{wearer}"
+    result, metrics, _ = run_scenario(scenario, path, rrd=False)
+    d = metrics["diagnostics"]
+    counts = d.get("qp_status_counts", {})
+    landing = d.get("landing_error", {}).get("max")
+    return {
+        "walk": walk,
+        "wearer": wearer,
+        "controller": controller,
+        "fell": metrics["outcome"]["t_fall"] if metrics["outcome"]["fell"] else None,
+        "error": metrics["outcome"]["error"] is not None,
+        "qp_failed": counts.get("1", 0),
+        "qp_skipped": counts.get("2", 0),
+        "scores": metrics["scores"],
+        "inside": metrics["zmp_inside_fraction"],
+        "landing": landing,
+        "wall": result.wall_time,
+    }
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "-" if value is None or not np.isfinite(value) else format(value, spec)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--wearers", type=int, nargs="+", default=sorted(study_wearers()))
+    parser.add_argument("--controllers", nargs="+", default=["zif", "bac", "cmc"])
+    parser.add_argument("--walks", nargs="+", choices=sorted(WALKS), default=["free", "push"])
+    parser.add_argument("--duration", type=float, default=20.0, help="s")
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--out", default="out/paper_runs")
+    args = parser.parse_args()
+    jobs = [
+        (walk, wearer, controller)
+        for walk in args.walks
+        for controller in args.controllers
+        for wearer in args.wearers
+    ]
+    rows = []
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = [pool.submit(one_run, *job, args.duration, args.out) for job in jobs]
+        for future in tqdm(as_completed(futures), total=len(futures), unit="run"):
+            rows.append(future.result())
+    rows.sort(key=lambda r: (r["walk"], r["controller"], r["wearer"]))
+    print(
+        "| walk | controller | wearer | fall | QP failed / skipped ticks | x_ZMP p2p m "
+        "| y_ZMP p2p m | pitch rate p2p rad/s | ZMP inside | max landing error m |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        s = r["scores"]
+        fall = f"at {r['fell']:.2f} s" if r["fell"] is not None else "no"
+        print(
+            f"| {r['walk']} | {r['controller']} | {r['wearer']} | {fall} | "
+            f"{r['qp_failed']} / {r['qp_skipped']} | {_fmt(s['zmp_x_p2p'], '.4f')} | "
+            f"{_fmt(s['zmp_y_p2p'], '.4f')} | {_fmt(s['pitch_rate_p2p'], '.3f')} | "
+            f"{_fmt(r['inside'], '.3f')} | {_fmt(r['landing'], '.4f')} |"
+        )
+    print("\n| walk | controller | runs without a fall | mean fall time s |")
+    print("|---|---|---|---|")
+    for walk in args.walks:
+        for controller in args.controllers:
+            group = [r for r in rows if r["walk"] == walk and r["controller"] == controller]
+            falls = [r["fell"] for r in group if r["fell"] is not None]
+            mean = f"{np.mean(falls):.2f}" if falls else "-"
+            print(f"| {walk} | {controller} | {len(group) - len(falls)} / {len(group)} | {mean} |")
+
+
+if __name__ == "__main__":
+    main()
