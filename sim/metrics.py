@@ -230,10 +230,15 @@ def _series_stats(x: np.ndarray, scale: float) -> dict[str, float | list[float]]
     return dict(stats)
 
 
+# A sole on its edge puts the measured CoP on the polygon's edge, which MuJoCo's contact
+# points reproduce to about 1e-5 m: a ZMP that close to the edge counts as inside.
+EDGE_TOL = 1e-4  # m
+
+
 def _inside_fraction(margin: np.ndarray) -> float | None:
-    """Fraction of the finite margins that are >= 0, or None when none is finite."""
+    """Fraction of the finite margins >= -EDGE_TOL, or None when none is finite."""
     finite = margin[np.isfinite(margin)]
-    return float(np.mean(finite >= 0.0)) if finite.size else None
+    return float(np.mean(finite >= -EDGE_TOL)) if finite.size else None
 
 
 def _diagnostics(diagnostics: Mapping[str, np.ndarray]) -> dict[str, object]:
@@ -294,7 +299,8 @@ def compute_metrics(
         ``"outcome"``: the fields of ``outcome``.
         ``"scores"``: :func:`paper_scores` with its defaults (m, m, rad/s, count).
         ``"zmp_inside_fraction"``: fraction of the samples with a measured ZMP whose margin
-            is >= 0 (the ZMP inside the support polygon), or None without any.
+            is >= -``EDGE_TOL`` (the ZMP inside the support polygon or on its edge), or None
+            without any.
         ``"zmp_margin_min"``, ``"zmp_margin_mean"``: minimum and mean over the samples of
             :func:`zmp_margin` where it is defined, m.
         ``"com_tracking_rms"``: RMS of ``com - com_ref`` over the samples where

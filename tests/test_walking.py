@@ -12,16 +12,21 @@ import pytest
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import PHASES, WalkingConfig, WalkingController
+from sim.disturbances import Push
+from sim.log import write_rrd
+from sim.metrics import EDGE_TOL, zmp_margin
 from sim.runner import RunConfig, run
 from sim.subjects import coupled_spec, study_wearer
 from sim.world import WorldConfig, build_world, standing_pose
 
 GAIT = GaitParameters(step_length=0.08, n_steps=10, first_swing="left")
+PUSH = Push("pelvis", (40.0, 0.0, 0.0), 3.5, 0.05, 0.01)  # 2 N s forward, in left support
 
 
 @pytest.fixture(scope="module")
-def first_steps() -> tuple[WalkingController, object]:
-    """Wearer 2 takes its first three steps, the controller with wearer 2's own model."""
+def first_steps() -> tuple[WalkingController, object, object]:
+    """Wearer 2 takes its first three steps, pushed once, the controller with wearer 2's
+    own model; returns the controller, the run and the world."""
     wearer = study_wearer(2)
     world = build_world(wearer, WorldConfig())
     world.reset(standing_pose(world.robot))
@@ -29,19 +34,19 @@ def first_steps() -> tuple[WalkingController, object]:
     controller = WalkingController(
         model, standing_pose(model)[7:], WalkingConfig(gait=GAIT, feedback="zif")
     )
-    result = run(world, controller, RunConfig(duration=4.6))
-    return controller, result
+    result = run(world, controller, RunConfig(duration=4.6), [PUSH])
+    return controller, result, world
 
 
 def test_first_steps_do_not_fall(first_steps) -> None:
-    controller, result = first_steps
+    controller, result, _ = first_steps
     assert not result.outcome.fell, result.outcome.fall_reason
     assert result.outcome.error is None
     assert controller.step_index >= 3
 
 
 def test_swing_feet_land_within_a_centimetre_of_the_plan(first_steps) -> None:
-    controller, _ = first_steps
+    controller, _, _ = first_steps
     for k in (0, 1):
         landed, planned = controller.landed[k][:2], controller.plan.steps[k].position
         assert np.linalg.norm(landed - planned) < 0.01, (k, landed, planned)
@@ -49,7 +54,7 @@ def test_swing_feet_land_within_a_centimetre_of_the_plan(first_steps) -> None:
 
 def test_phases_follow_the_plan(first_steps) -> None:
     """Double stance, right support (the left foot swings first), double, left support."""
-    _, result = first_steps
+    _, result, _ = first_steps
     phase = result.trace.diagnostics["phase"].astype(int)
     sequence = [int(p) for k, p in enumerate(phase) if k == 0 or p != phase[k - 1]]
     assert sequence[:4] == [PHASES["double"], PHASES["right"], PHASES["double"], PHASES["left"]]
@@ -57,7 +62,7 @@ def test_phases_follow_the_plan(first_steps) -> None:
 
 def test_lateral_cop_stays_in_the_stance_sole(first_steps) -> None:
     """The lateral law asks for a CoP inside the stance sole (2 mm from its inner edge)."""
-    controller, result = first_steps
+    controller, result, _ = first_steps
     d = result.trace.diagnostics
     phase, cop = d["phase"].astype(int), d["lateral_cop"]
     half = controller.half_width
@@ -67,7 +72,59 @@ def test_lateral_cop_stays_in_the_stance_sole(first_steps) -> None:
         assert np.all(u >= half - 0.07 + 0.002 - 1e-12) and np.all(u <= half + 1e-12)
 
 
+def test_zmp_stays_in_the_support_polygon(first_steps) -> None:
+    """On 99 % of the samples; in single support it rides the stance sole's inner edge
+    (within the contact points' 1e-5 m), where the lateral rocking puts it."""
+    _, result, _ = first_steps
+    margin = zmp_margin(result.trace)
+    assert np.mean(margin[np.isfinite(margin)] >= -EDGE_TOL) >= 0.99
+
+
+def test_rerun_log_shows_push_zmp_and_phase(first_steps, tmp_path) -> None:
+    """The .rrd of the pushed walk holds the push arrow while it acts, the ZMP and the
+    support polygon, and the phase as a time series with one row per sample."""
+    from test_log import Content
+
+    _, result, world = first_steps
+    trace = result.trace
+    content = Content(write_rrd(tmp_path / "walk.rrd", trace, world.model))
+    for entity in ("/world/push", "/world/zmp", "/world/support_polygon"):
+        assert content.rows[entity] == len(trace), entity
+    phase_times = content.sample_times("/plots/diagnostics/phase")
+    np.testing.assert_allclose(phase_times, trace.t, atol=1e-9)
+    pushed = trace.t[np.linalg.norm(trace.push_force, axis=1) > 1.0]
+    assert pushed.size and PUSH.start <= pushed.min() and pushed.max() < PUSH.start + 0.1
+
+
 def test_walking_refuses_native_daqp() -> None:
     model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
     with pytest.raises(ValueError, match="damped"):
         WalkingController(model, standing_pose(model)[7:], WalkingConfig(solver="daqp"))
+
+
+@pytest.mark.parametrize("name", ["zif", "bac", "cmc"])
+def test_scenarios_build_the_walking_controller(name: str) -> None:
+    """walk.toml, paper_free.toml and paper_push.toml load; the controller name picks the
+    feedback and the [gait] section reaches the footstep plan."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from coex_ctrl.feedback import FEEDBACKS
+    from sim import experiment
+    from sim.scenario import load_scenario
+
+    scenarios = Path(__file__).resolve().parent.parent / "scenarios"
+    free, push = (load_scenario(scenarios / f) for f in ("paper_free.toml", "paper_push.toml"))
+    assert free.duration == push.duration == 20.0
+    assert free.gait.step_length == 0.193 and push.gait.step_length == 0.128
+    assert free.gait.step_period == push.gait.step_period == 0.6
+    assert push.push_schedule == "paper" and free.push_schedule == "none"
+    walk = load_scenario(scenarios / "walk.toml")
+    assert walk.gait.n_steps == 10
+    walk = walk.replace(controller=replace(walk.controller, name=name))
+    world = experiment.make_world(walk)
+    controller = experiment.build_controller(walk, experiment.controller_model(walk, world.wearer))
+    assert isinstance(controller, WalkingController)
+    assert isinstance(controller.feedback, FEEDBACKS[name])
+    assert controller.config.gait.step_length == walk.gait.step_length
+    assert controller.config.clearance == walk.gait.clearance
