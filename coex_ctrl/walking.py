@@ -5,26 +5,35 @@ awaited):
 
 1. **Phase machine** (double support, left support, right support). A foot leaves the
    problem through its contact ramp: its normal-force bound falls to zero over
-   ``ramp_time`` before the planned liftoff, then the swing task takes it. It comes back at
-   touchdown, detected by its foot sensor once half of the swing has passed (early
-   touchdown: the swing ends there) or, at the planned time without contact, after the
-   foot keeps descending at ``descent_speed`` for at most ``max_delay`` (late touchdown:
-   the plan waits). The contact then ramps in.
+   ``ramp_time`` before liftoff (a sole being released keeps its bounded forces but leaves
+   the physics level's stance rows, see :mod:`coex_ctrl.contacts`), then the swing task
+   takes it. The liftoff time is the lateral timing of :meth:`WalkingController.
+   _liftoff_time`. The foot comes back at touchdown, detected by its sensor once half of
+   the swing has passed (early touchdown: the swing ends there) or, at the planned time
+   without contact, after the foot keeps descending at ``descent_speed`` for at most
+   ``max_delay`` (late touchdown: the plan waits). A stance sole that its sensor sees off
+   the ground for ``sensor_ticks`` ticks (a touchdown that rolled the robot onto the new
+   foot) is released too, and taken back when it touches again.
 2. **References**: the ZMP reference of the footstep plan (:mod:`coex_ctrl.gait.zmp`)
-   and the CoM reference of the Kajita 2003 preview servo stepped online from the plan
-   (:mod:`coex_ctrl.gait.preview`); the swing foot follows a quintic path
-   (:mod:`coex_ctrl.gait.swing`) from where it really lifted off to its footprint.
+   and the sagittal CoM reference of the Kajita 2003 preview servo stepped online from
+   the plan (:mod:`coex_ctrl.gait.preview`); the lateral CoM is the rocking of
+   :meth:`WalkingController._lateral`, since the CoM cannot sway sideways in double
+   support; the swing foot follows a quintic path (:mod:`coex_ctrl.gait.swing`) from
+   where it really lifted off to its footprint, 5 mm below the ground.
 3. **Feedback** (:mod:`coex_ctrl.feedback`): ZIF, BAC or CMC turns the references and the
-   measured ZMP, CoM and momentum into the CoM task's reference or a momentum-rate task.
+   measured ZMP, CoM and momentum into the CoM task's reference or momentum-rate tasks.
 4. **Stack** (level 0 is physics, :mod:`coex_ctrl.wbc`):
 
-   1. feet: the swing sole's x, z, roll and pitch (its y follows: with the sole flat the
-      leg is rigid in the frontal plane; its yaw is the stance foot's: no hip yaw), and
-      the sole being released held still;
-   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC): x and z always, y only in single
-      support, where pelvis roll about the stance hip A/A moves it;
-   3. torso: pelvis roll and pitch upright (damped), below the CoM so the roll gives;
-   4. posture; 5. contact forces.
+   1. feet: the swing sole's x, y, z and pitch (its yaw is the stance foot's: no hip
+      yaw), and a released sole's motion damped out;
+   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC): x and z always, y only while one
+      sole is held, where pelvis roll about the stance hip A/A moves it;
+   3. the swing sole's roll, level: above the CoM (or with the swing y below it) it left
+      the CoM's lateral acceleration out of reach (measured on the QP of a walking tick:
+      any frontal-plane row of the swing leg at the feet level takes the freedom the
+      lateral CoM needs, with the stance sole's inner edge loaded);
+   4. torso: pelvis roll and pitch upright (damped), below the CoM so the roll gives;
+   5. posture (and CMC's angular momentum damping just above it); 6. contact forces.
 
 Frames: world (z up, x forward); the plan walks along +x from the initial feet. The feet
 land on the lines they start on: with flat soles the step width is fixed by the hip A/A
