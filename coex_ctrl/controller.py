@@ -37,13 +37,40 @@ from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import ComTask, ForceRegularizationTask, FramePoseTask, PostureTask
 from coex_ctrl.wbc import TaskLevel, WholeBodyQP
 
-__all__ = ["BalanceConfig", "BalanceController", "SafeStopError"]
+__all__ = ["BalanceConfig", "BalanceController", "SafeFallback", "SafeStopError"]
 
 FEET = ("l_sole", "r_sole")
 
 
 class SafeStopError(RuntimeError):
     """The controller refuses to act on this state (the message says why)."""
+
+
+class SafeFallback:
+    """The command when a solve fails: the last good torques blended towards
+    contact-consistent gravity compensation, the blend weight halving per failed tick.
+
+    Args:
+        model: the controller's model.
+        q_posture: (nv - 6,) joint posture, rad (unused by gravity compensation itself).
+    """
+
+    def __init__(self, model: RobotModel, q_posture: np.ndarray) -> None:
+        self.gravity = JointPDController(model, q_posture, kp=0.0, kd=0.0)
+        self.last_tau: np.ndarray | None = None
+        self.blend = 1.0
+
+    def good(self, tau: np.ndarray) -> None:
+        """Remember the torques of a successful tick (N m)."""
+        self.last_tau, self.blend = tau, 1.0
+
+    def torques(self, q: np.ndarray, in_contact: list[str]) -> np.ndarray:
+        """(nv - 6,) torques for a failed tick, N m; ``in_contact``: soles on the ground."""
+        tau_g, _ = self.gravity.gravity_torques(q, in_contact)
+        if self.last_tau is None:
+            return tau_g
+        self.blend *= 0.5
+        return self.blend * self.last_tau + (1.0 - self.blend) * tau_g
 
 
 @dataclass(frozen=True)
@@ -129,11 +156,9 @@ class BalanceController:
             TaskLevel("posture", [self.posture]),
             TaskLevel("forces", [self.forces]),
         ]
-        self.fallback = JointPDController(model, q_posture, kp=0.0, kd=0.0)
+        self.fallback = SafeFallback(model, q_posture)
         self.com_height: float | None = None
         self.heading: np.ndarray | None = None
-        self.last_tau: np.ndarray | None = None
-        self.blend = 1.0
         self.failures = 0
 
     def _references(self, kin: Kinematics, in_contact: list[str]) -> None:
@@ -169,10 +194,10 @@ class BalanceController:
         ok = result.hqp.ok and np.all(np.isfinite(result.tau))
         if ok:
             tau = result.tau
-            self.last_tau, self.blend = tau, 1.0
+            self.fallback.good(tau)
         else:
             self.failures += 1
-            tau = self._safe_torques(state, in_contact)
+            tau = self.fallback.torques(state.q, in_contact)
         com = result.kin.com
         diagnostics = {
             "qp_status": 0 if ok else 1,
@@ -189,11 +214,3 @@ class BalanceController:
         for name, r in zip(result.level_names, result.hqp.residuals, strict=True):
             diagnostics[f"residual_{name}"] = r.equality
         return Command(tau, diagnostics)
-
-    def _safe_torques(self, state: State, in_contact: list[str]) -> np.ndarray:
-        """Last good torques blended towards gravity compensation, half-way per failure."""
-        tau_g, _ = self.fallback.gravity_torques(state.q, in_contact)
-        if self.last_tau is None:
-            return tau_g
-        self.blend *= 0.5
-        return self.blend * self.last_tau + (1.0 - self.blend) * tau_g

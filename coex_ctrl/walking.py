@@ -49,7 +49,7 @@ import numpy as np
 
 from coex_ctrl import kinematics
 from coex_ctrl.contacts import FlatFootContact
-from coex_ctrl.controller import SafeStopError, check_state
+from coex_ctrl.controller import SafeFallback, SafeStopError, check_state
 from coex_ctrl.feedback import Feedback, FeedbackSignals, make_feedback
 from coex_ctrl.gait import (
     FootstepPlan,
@@ -60,7 +60,6 @@ from coex_ctrl.gait import (
     zmp_reference,
 )
 from coex_ctrl.interface import Command, State
-from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import ForceRegularizationTask, FramePoseTask, PostureTask
 from coex_ctrl.wbc import TaskLevel, WholeBodyQP
@@ -194,7 +193,7 @@ class WalkingController:
         )
         self.posture = PostureTask(np.asarray(q_posture, float), cfg.kp_posture, cfg.kd_posture)
         self.forces = ForceRegularizationTask()
-        self.fallback = JointPDController(model, q_posture, kp=0.0, kd=0.0)
+        self.fallback = SafeFallback(model, q_posture)
         self.plan: FootstepPlan | None = None
         self.preview = None
         self.delay = 0.0
@@ -206,8 +205,6 @@ class WalkingController:
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
         self.landed: dict[int, np.ndarray] = {}  # step index -> (3,) sole at touchdown, m
         self.landing_error = np.nan  # of the last touchdown, m
-        self.last_tau: np.ndarray | None = None
-        self.blend = 1.0
         self.failures = 0
         self.skips = 0
 
@@ -489,11 +486,12 @@ class WalkingController:
         ok = result.hqp.usable and np.all(np.isfinite(result.tau))
         if ok:
             tau = result.tau
-            self.last_tau, self.blend = tau, 1.0
+            self.fallback.good(tau)
             self.skips += not result.hqp.ok
         else:
             self.failures += 1
-            tau = self._safe_torques(state)
+            in_contact = [f for f in SOLE.values() if state.feet[f].contact]
+            tau = self.fallback.torques(state.q, in_contact)
         diagnostics = {
             "qp_status": 0 if result.hqp.ok else 2 if ok else 1,
             "qp_failed": self.failures,
@@ -527,12 +525,3 @@ class WalkingController:
         weight = self.model.total_mass * -self.model.gravity[2]
         split = {"l_sole": share, "r_sole": 1.0 - share}
         return np.concatenate([np.tile([0.0, 0.0, weight * split[f] / 4], 4) for f in active])
-
-    def _safe_torques(self, state: State) -> np.ndarray:
-        """Last good torques blended towards gravity compensation, half-way per failure."""
-        in_contact = [f for f in SOLE.values() if state.feet[f].contact]
-        tau_g, _ = self.fallback.gravity_torques(state.q, in_contact)
-        if self.last_tau is None:
-            return tau_g
-        self.blend *= 0.5
-        return self.blend * self.last_tau + (1.0 - self.blend) * tau_g

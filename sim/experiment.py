@@ -65,19 +65,19 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
     q_ref = standing_pose(model, scenario.stance.knee)[7:]
     if c.name == "pd":
         return JointPDController(model, q_ref, kp=c.kp, kd=c.kd)
+    stack = {  # what the balance and walking controllers share
+        "kp_com": c.kp_com,
+        "kd_com": c.kd_com,
+        "kp_torso": c.kp_torso,
+        "kd_torso": c.kd_torso,
+        "kp_posture": c.kp_posture,
+        "kd_posture": c.kd_posture,
+        "mu": c.mu,
+        "solver": c.solver,
+        "dt": 1.0 / scenario.control.rate_hz,
+    }
     if c.name == "balance":
-        config = BalanceConfig(
-            kp_com=c.kp_com,
-            kd_com=c.kd_com,
-            kp_torso=c.kp_torso,
-            kd_torso=c.kd_torso,
-            kp_posture=c.kp_posture,
-            kd_posture=c.kd_posture,
-            mu=c.mu,
-            solver=c.solver,
-            dt=1.0 / scenario.control.rate_hz,
-        )
-        return BalanceController(model, q_ref, config)
+        return BalanceController(model, q_ref, BalanceConfig(**stack))
     if c.name in FEEDBACKS:
         g = scenario.gait
         gait = GaitParameters(
@@ -88,20 +88,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             t_start=g.t_start,
             first_swing=g.first_swing,
         )
-        config = WalkingConfig(
-            gait=gait,
-            feedback=c.name,
-            clearance=g.clearance,
-            kp_com=c.kp_com,
-            kd_com=c.kd_com,
-            kp_torso=c.kp_torso,
-            kd_torso=c.kd_torso,
-            kp_posture=c.kp_posture,
-            kd_posture=c.kd_posture,
-            mu=c.mu,
-            solver=c.solver,
-            dt=1.0 / scenario.control.rate_hz,
-        )
+        config = WalkingConfig(gait=gait, feedback=c.name, clearance=g.clearance, **stack)
         return WalkingController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")
 

@@ -105,7 +105,7 @@ def test_failed_qp_gives_the_documented_safe_command(controller, monkeypatch) ->
     v = np.zeros(ctrl.model.nv)
     good = ctrl.step(_state(q, v))
     assert good.diagnostics["qp_status"] == 0
-    tau_g, _ = ctrl.fallback.gravity_torques(q, ["l_sole", "r_sole"])
+    tau_g, _ = ctrl.fallback.gravity.gravity_torques(q, ["l_sole", "r_sole"])
 
     def failing(levels, solver="daqp"):
         n = levels[0].A.shape[1]
