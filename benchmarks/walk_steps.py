@@ -2,7 +2,8 @@
 
 Runs wearer W for the given time on a straight walk (step 0.08 m, period 0.6 s, first
 swing left) with each feedback law, the controller's model either the wearer's own or
-the nominal wearer's, in a process pool (all cores), and prints one table row per run.
+the nominal wearer's, in a process pool (all cores), and prints one table row per run
+(with the median HQP solve time in double and in single support, from the diagnostics).
 
 Usage: python benchmarks/walk_steps.py [--wearer 2] [--duration 4.6] [--model own|nominal]
 """
@@ -17,7 +18,7 @@ import numpy as np
 
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.model import RobotModel
-from coex_ctrl.walking import WalkingConfig, WalkingController
+from coex_ctrl.walking import PHASES, WalkingConfig, WalkingController
 from sim.runner import RunConfig, run
 from sim.subjects import coupled_spec, nominal_wearer, study_wearer
 from sim.world import WorldConfig, build_world, standing_pose
@@ -46,10 +47,14 @@ def walk(wearer_id: int, own_model: bool, duration: float, feedback: str) -> str
     )
     fall = f"at {outcome.t_fall:.2f} s" if outcome.fell else "no"
     com_y = 1000 * trace.com[walking, 1]
+    solve, phase = 1000 * trace.diagnostics["solve_time"], trace.diagnostics["phase"]
+    double = np.median(solve[walking & (phase == PHASES["double"])])
+    single = np.median(solve[walking & (phase != PHASES["double"])])
     return (
         f"| {'own' if own_model else 'nominal'} | {feedback} | {fall} | {ctrl.failures} | "
         f"{landing} mm | {com_y.min():.0f} to {com_y.max():.0f} mm | "
-        f"{roll[walking].min():.1f} to {roll[walking].max():.1f} deg |"
+        f"{roll[walking].min():.1f} to {roll[walking].max():.1f} deg | "
+        f"{double:.2f} / {single:.2f} |"
     )
 
 
@@ -69,8 +74,11 @@ def main() -> None:
             feedbacks,
         )
         print(f"wearer {args.wearer}, {args.duration} s, step {GAIT.step_length} m")
-        print("| model | feedback | fall | QP failures | landing errors | CoM y | pelvis roll |")
-        print("|---|---|---|---|---|---|---|")
+        print(
+            "| model | feedback | fall | QP failures | landing errors | CoM y | pelvis roll "
+            "| solve ms, double / single support (median) |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
         for row in rows:
             print(row, flush=True)
 
