@@ -425,7 +425,14 @@ class WalkingController:
         feet = []
         for f, c in self.contacts.items():
             if c.target == 0.0 and f != swinging:
-                feet.append(self.release[f])
+                task = self.release[f]
+                if c.weight == 0.0:  # lost by its sensor: brought back down, sagittally
+                    task.velocity = np.array([0.0, 0.0, -cfg.descent_speed, 0.0, 0.0, 0.0])
+                    task.mask = (False, False, True, False, True, False)
+                else:  # still loaded: its motion damped out
+                    task.velocity = np.zeros(6)
+                    task.mask = None
+                feet.append(task)
         if self.swinging is not None:
             pos, vel, acc = self.swing_path(tau_plan)
             if tau_plan > self.plan.steps[self.step_index].t_touchdown:
