@@ -118,7 +118,7 @@ class WalkingConfig:
     ramp_time: float = 0.05
     descent_speed: float = 0.1
     touchdown_depth: float = 0.005
-    sensor_ticks: int = 5
+    sensor_ticks: int = 2
     min_single_support: float = 0.22
     max_single_support: float = 0.45
     min_double_support: float = 0.08
