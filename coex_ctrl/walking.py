@@ -116,7 +116,7 @@ class WalkingConfig:
     kd_posture: float = 10.0
     torso_damping: float = 0.05
     ramp_time: float = 0.05
-    descent_speed: float = 0.1
+    descent_speed: float = 0.2
     touchdown_depth: float = 0.005
     sensor_ticks: int = 2
     min_single_support: float = 0.22
