@@ -22,7 +22,7 @@ $(VENV)/.installed-test: pyproject.toml constraints.txt | $(BIN)/python
 
 run: $(VENV)/.installed-run
 	$(BIN)/coex-sim validate
-	$(BIN)/coex-sim run scenarios/balance.toml --log out/balance.rrd
+	$(BIN)/coex-sim run scenarios/walk.toml --log out/walk.rrd
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check .

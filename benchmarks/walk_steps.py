@@ -1,11 +1,12 @@
 """First steps of the walking controller: falls, QP failures, landing errors, lateral rocking.
 
-Runs wearer W for the given time on a straight walk (step 0.08 m, period 0.6 s, first
-swing left) with each feedback law, the controller's model either the wearer's own or
-the nominal wearer's, in a process pool (all cores), and prints one table row per run
+Runs each given wearer for the given time on a straight walk (ten steps of 0.08 m, period
+0.6 s, first swing left) with each feedback law, the controller's model either the
+wearer's own or the nominal wearer's, in a process pool (all cores), and prints one table
+row per run
 (with the median HQP solve time in double and in single support, from the diagnostics).
 
-Usage: python benchmarks/walk_steps.py [--wearer 2] [--duration 4.6] [--model own|nominal]
+Usage: python benchmarks/walk_steps.py [--wearers 2 12] [--duration 4.6] [--model own|nominal]
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ def walk(wearer_id: int, own_model: bool, duration: float, feedback: str) -> str
     double = np.median(solve[walking & (phase == PHASES["double"])])
     single = np.median(solve[walking & (phase != PHASES["double"])])
     return (
-        f"| {'own' if own_model else 'nominal'} | {feedback} | {fall} | {ctrl.failures} | "
+        f"| {wearer_id} | {'own' if own_model else 'nominal'} | {feedback} | {fall} | "
+        f"{ctrl.failures} | "
         f"{landing} mm | {com_y.min():.0f} to {com_y.max():.0f} mm | "
         f"{roll[walking].min():.1f} to {roll[walking].max():.1f} deg | "
         f"{double:.2f} / {single:.2f} |"
@@ -60,25 +62,25 @@ def walk(wearer_id: int, own_model: bool, duration: float, feedback: str) -> str
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--wearer", type=int, default=2)
+    parser.add_argument("--wearers", type=int, nargs="+", default=[2])
     parser.add_argument("--duration", type=float, default=4.6, help="s")
     parser.add_argument("--model", choices=("own", "nominal"), default="own")
     args = parser.parse_args()
-    feedbacks = ("zif", "bac", "cmc")
+    jobs = [(w, fb) for w in args.wearers for fb in ("zif", "bac", "cmc")]
     with ProcessPoolExecutor(os.cpu_count()) as pool:
         rows = pool.map(
             walk,
-            [args.wearer] * 3,
-            [args.model == "own"] * 3,
-            [args.duration] * 3,
-            feedbacks,
+            [w for w, _ in jobs],
+            [args.model == "own"] * len(jobs),
+            [args.duration] * len(jobs),
+            [fb for _, fb in jobs],
         )
-        print(f"wearer {args.wearer}, {args.duration} s, step {GAIT.step_length} m")
+        print(f"{args.duration} s, step {GAIT.step_length} m")
         print(
-            "| model | feedback | fall | QP failures | landing errors | CoM y | pelvis roll "
-            "| solve ms, double / single support (median) |"
+            "| wearer | model | feedback | fall | QP failures | landing errors | CoM y "
+            "| pelvis roll | solve ms, double / single support (median) |"
         )
-        print("|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|")
         for row in rows:
             print(row, flush=True)
 
