@@ -5,39 +5,52 @@ awaited):
 
 1. **Phase machine** (double support, left support, right support). A foot leaves the
    problem through its contact ramp: its normal-force bound falls to zero over
-   ``ramp_time`` before liftoff (a sole being released keeps its bounded forces but leaves
-   the physics level's stance rows, see :mod:`coex_ctrl.contacts`), then the swing task
-   takes it. The liftoff time is the lateral timing of :meth:`WalkingController.
-   _liftoff_time`. The foot comes back at touchdown, detected by its sensor once half of
-   the swing has passed (early touchdown: the swing ends there) or, at the planned time
+   ``ramp_time`` before the plan's liftoff (a sole being released keeps its bounded forces
+   but leaves the physics level's stance rows, see :mod:`coex_ctrl.contacts`), then the
+   swing task takes it. The foot comes back at touchdown, detected by its sensor once half
+   of the swing has passed (early touchdown: the swing ends there) or, at the planned time
    without contact, after the foot keeps descending at ``descent_speed`` for at most
    ``max_delay`` (late touchdown: the plan waits). A stance sole that its sensor sees off
    the ground for ``sensor_ticks`` ticks (a touchdown that rolled the robot onto the new
-   foot) is released too, and taken back when it touches again.
-2. **References**: the ZMP reference of the footstep plan (:mod:`coex_ctrl.gait.zmp`)
-   and the sagittal CoM reference of the Kajita 2003 preview servo stepped online from
-   the plan (:mod:`coex_ctrl.gait.preview`); the lateral CoM is the rocking of
-   :meth:`WalkingController._lateral`, since the CoM cannot sway sideways in double
-   support; the swing foot follows a quintic path (:mod:`coex_ctrl.gait.swing`) from
-   where it really lifted off to its footprint, 5 mm below the ground.
+   foot) is released too, brought back down with its roll levelled, and taken back when
+   it touches again.
+2. **References**: the ZMP reference of the footstep plan (:mod:`coex_ctrl.gait.zmp`),
+   its single-support ZMP ``zmp_inset`` inside the sole centre lines, and the CoM of the
+   Kajita 2003 preview servo stepped online from it (:mod:`coex_ctrl.gait.preview`), both
+   axes; the swing foot follows a quintic path (:mod:`coex_ctrl.gait.swing`) from where it
+   really lifted off to its footprint, 5 mm below the ground.
 3. **Feedback** (:mod:`coex_ctrl.feedback`): ZIF, BAC or CMC turns the references and the
    measured ZMP, CoM and momentum into the CoM task's reference or momentum-rate tasks.
-4. **Stack** (level 0 is physics, :mod:`coex_ctrl.wbc`):
+4. **Stack** (level 0 is physics, :mod:`coex_ctrl.wbc`, with the soles' sideways spacing
+   left free in double support, :func:`coex_ctrl.wbc.stance_rows`):
 
    1. feet: the swing sole's x, y, z and pitch (its yaw is the stance foot's: no hip
-      yaw), and a released sole's motion damped out;
-   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC): x and z always, y only while one
-      sole is held, where pelvis roll about the stance hip A/A moves it;
-   3. the swing sole's roll, level: above the CoM (or with the swing y below it) it left
-      the CoM's lateral acceleration out of reach (measured on the QP of a walking tick:
-      any frontal-plane row of the swing leg at the feet level takes the freedom the
-      lateral CoM needs, with the stance sole's inner edge loaded);
+      yaw), a released sole's motion damped out, a lost one brought down;
+   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC), x, y and z: in single support
+      pelvis roll about the stance hip A/A moves the CoM sideways, in double support the
+      roll the soles' spacing slack allows;
+   3. sole roll, level, of the swing sole and of a lost one: above the CoM (or with the
+      swing y below it) it left the CoM's lateral acceleration out of reach (measured on
+      the QP of a walking tick: any frontal-plane row of the swing leg at the feet level
+      takes the freedom the lateral CoM needs);
    4. torso: pelvis roll and pitch upright (damped), below the CoM so the roll gives;
    5. posture (and CMC's angular momentum damping just above it); 6. contact forces.
 
-Frames: world (z up, x forward); the plan walks along +x from the initial feet. The feet
-land on the lines they start on: with flat soles the step width is fixed by the hip A/A
-spacing (``docs/PROTOCOL.md``).
+**Lateral balance.** The legs are rigid in the frontal plane and the feet land on the
+lines they start on (with flat soles the step width is the hip A/A spacing,
+``docs/PROTOCOL.md``), so the CoM moves sideways only through pelvis roll: about the
+stance hip in single support, and in double support by the first-order roll that the
+soles' spacing slack leaves (the QP models the two soles' sideways distance as free; the
+second-order change, 0.3 mm at the 3.5° of a 1 cm sway, is taken up by the soles rolling
+on an edge and their compliance). A ZMP reference through the sole centres (±0.088 m)
+asks the preview servo for a ±4 cm sway, a pelvis roll near the hip A/A limits; with the
+rocking of a CoM kept between the soles (ZMP at the inner edges, no double-support
+control) every touchdown came with a sideways velocity that the next steps ratcheted up.
+``zmp_inset`` = 0.026 m (ZMP lines at ±0.062 m) was the best of the insets measured
+(README, walking): the CoM crosses over each stance sole's inner edge, where the CoP can
+hold it, with a pelvis roll of about ±10°.
+
+Frames: world (z up, x forward); the plan walks along +x from the initial feet.
 """
 
 from __future__ import annotations
@@ -85,17 +98,14 @@ class WalkingConfig:
         kp_posture, kd_posture: joint posture task.
         torso_damping: damping of the torso level (see :class:`BalanceConfig`).
         ramp_time: contact force ramp, s.
+        zmp_inset: how far inside the sole centre lines the single-support ZMP reference
+            lies, m (see the module docstring).
         descent_speed: how fast a late swing foot keeps descending, m/s.
         touchdown_depth: the swing path ends this far below the ground, m, so that the
             sole lands (and its sensor reports contact) by the planned time.
         sensor_ticks: consecutive ticks a foot sensor must contradict a stance contact
             before it is released (or taken back).
-        min_single_support, max_single_support, min_double_support: bounds of the
-            lateral liftoff timing (:meth:`WalkingController._liftoff_time`), s.
         sole_damping: velocity damping of the stance-sole rows, 1/s (see WholeBodyQP).
-        lateral_cop: nominal lateral CoP in single support, m from the stance sole centre
-            towards the walk's centre line (the sole's inner edge is at its half width).
-        lateral_cop_reach: farthest the commanded lateral CoP goes from the inner edge, m.
         max_delay: longest wait for a late touchdown before the contact is forced, s.
         preview_time: preview horizon of the CoM servo, s.
         mu: friction coefficient of the contacts.
@@ -116,15 +126,11 @@ class WalkingConfig:
     kd_posture: float = 10.0
     torso_damping: float = 0.05
     ramp_time: float = 0.05
+    zmp_inset: float = 0.026
     descent_speed: float = 0.2
     touchdown_depth: float = 0.005
     sensor_ticks: int = 2
-    min_single_support: float = 0.22
-    max_single_support: float = 0.45
-    min_double_support: float = 0.08
     sole_damping: float = 20.0
-    lateral_cop: float = 0.063
-    lateral_cop_reach: float = 0.03
     max_delay: float = 0.15
     preview_time: float = 1.6
     mu: float = 0.7
@@ -164,6 +170,7 @@ class WalkingController:
             solver=cfg.solver,
             with_centroidal=self.feedback.needs_centroidal,
             sole_damping=cfg.sole_damping,
+            sole_spacing_slack=True,
         )
         self.swing_mask = (True, True, True, False, True, False)
         self.swing = FramePoseTask(
@@ -174,12 +181,16 @@ class WalkingController:
             kd_orientation=cfg.kd_swing,
             mask=self.swing_mask,
         )
-        self.swing_roll = FramePoseTask(
-            "l_sole",
-            kp_orientation=cfg.kp_swing,
-            kd_orientation=cfg.kd_swing,
-            mask=(False, False, False, True, False, False),
-        )
+        # The roll of the swing sole, and of a stance sole its sensor lost, kept level.
+        self.sole_roll = {
+            f: FramePoseTask(
+                f,
+                kp_orientation=cfg.kp_swing,
+                kd_orientation=cfg.kd_swing,
+                mask=(False, False, False, True, False, False),
+            )
+            for f in SOLE.values()
+        }
         # A sole out of the physics level but not swinging (being released before liftoff,
         # or lost by its sensor) has its motion damped out.
         self.release = {
@@ -200,8 +211,6 @@ class WalkingController:
         self.step_index = 0  # the next step to take
         self.swinging: str | None = None  # side in the air
         self.swing_path = None
-        self.liftoff: dict[int, float] = {}  # step index -> liftoff plan time, once fixed
-        self.next_liftoff = 0.0
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
         self.landed: dict[int, np.ndarray] = {}  # step index -> (3,) sole at touchdown, m
         self.landing_error = np.nan  # of the last touchdown, m
@@ -226,13 +235,18 @@ class WalkingController:
         self.heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.torso.rotation = self.heading
         self.swing.rotation = self.heading
-        self.swing_roll.rotation = self.heading
+        for task in self.sole_roll.values():
+            task.rotation = self.heading
         self.omega = float(np.sqrt(-self.model.gravity[2] / (self.com_height - self.ground)))
         self.preview = PreviewController(
             self.com_height - self.ground, cfg.dt, preview_time=cfg.preview_time
         )
         n = round((self.plan.duration + cfg.preview_time) / cfg.dt) + 2
         self.zmp_table = zmp_reference(self.plan, np.arange(n) * cfg.dt)
+        # The sideways ZMP pulled zmp_inset inside the sole lines (the straight plan's
+        # lines are y_mid ± half_width), double-support transfers scaled alike.
+        inset = 1.0 - cfg.zmp_inset / self.half_width
+        self.zmp_table[:, 1] = self.y_mid + inset * (self.zmp_table[:, 1] - self.y_mid)
         self.servo = np.zeros((3, 2))
         self.servo[0] = kin.com[:2]
         self.servo_error = np.zeros(2)
@@ -263,13 +277,7 @@ class WalkingController:
         if self.swinging is None and self.step_index < len(steps):
             step = steps[self.step_index]
             contact = self.contacts[SOLE[step.side]]
-            if self.step_index not in self.liftoff:
-                t_lift = self._liftoff_time(step, kin.com[1], kin.J_com[1] @ state.v)
-                if tau < t_lift - cfg.ramp_time:
-                    self.next_liftoff = t_lift
-                else:  # the ramp starts: the liftoff time is fixed
-                    self.liftoff[self.step_index] = self.next_liftoff = t_lift
-            t_lift = self._t_liftoff(self.step_index)
+            t_lift = step.t_liftoff
             if tau >= t_lift - cfg.ramp_time:
                 contact.ramp_to(0.0)
             if contact.weight == 0.0 and tau >= t_lift:
@@ -277,7 +285,7 @@ class WalkingController:
                 p0 = kin.pos[SOLE[step.side]].copy()
                 p1 = np.array([*step.position, self.ground - cfg.touchdown_depth])
                 self.swing_path = swing_trajectory(p0, p1, t_lift, step.t_touchdown, cfg.clearance)
-                self.swing.frame = self.swing_roll.frame = SOLE[step.side]
+                self.swing.frame = SOLE[step.side]
         elif self.swinging is not None:
             step = steps[self.step_index]
             sole = SOLE[step.side]
@@ -299,47 +307,6 @@ class WalkingController:
             c.advance(cfg.dt)
         return tau
 
-    def _t_liftoff(self, k: int) -> float:
-        """Plan time of step k's liftoff: fixed once its ramp has started, else the
-        latest estimate (the plan's own for steps not reached yet)."""
-        if k in self.liftoff:
-            return self.liftoff[k]
-        return self.next_liftoff if k == self.step_index else self.plan.steps[k].t_liftoff
-
-    def _liftoff_time(self, step, y: float, yd: float) -> float:
-        """When to lift the swing foot, plan time: the lateral timing of the rocking.
-
-        In double support the CoM cannot move sideways, so the lateral state at liftoff
-        is the one the last touchdown left. With the CoP near the stance sole's inner
-        edge (``p``, from the centre line), the pendulum reaches the mirror image ``-a``
-        of the nominal start (see :meth:`_lateral`) after ``T`` with
-        ``p + (u - p) cosh ωT + (u̇ / ω) sinh ωT = -a``. The foot lifts ``T`` before the
-        planned touchdown: a CoM already far on the swing side (the first step starts
-        from the centre line) gets a short single support, one over the stance sole a
-        long one. ``T`` is kept within [``min_single_support``, ``max_single_support``]
-        and the double support at least ``min_double_support``.
-        """
-        cfg = self.config
-        stance = "left" if step.side == "right" else "right"
-        sign = 1.0 if stance == "left" else -1.0
-        w = self.omega
-        a = self._orbit(step)
-        p = self.half_width - self.contacts["l_sole"].half_width + 0.005
-        u, ud = sign * (y - self.y_mid), sign * yd
-        # cosh ωT (u - p) + sinh ωT u̇ / ω = -a - p, solved for T on a grid (monotone).
-        T = np.linspace(cfg.min_single_support, cfg.max_single_support, 64)
-        reach = p + (u - p) * np.cosh(w * T) + (ud / w) * np.sinh(w * T)
-        hit = np.flatnonzero(reach <= -a)
-        T_ss = T[hit[0]] if hit.size else T[-1]
-        start = step.t_liftoff - self.plan.params.double_support_time
-        return float(max(step.t_touchdown - T_ss, start + cfg.min_double_support))
-
-    def _orbit(self, step) -> float:
-        """``a``: the nominal lateral CoM offset at liftoff of the symmetric rocking, m."""
-        p0 = self.half_width - self.config.lateral_cop
-        c_s = np.cosh(self.omega * (step.t_touchdown - step.t_liftoff))
-        return float(p0 * (c_s - 1.0) / (c_s + 1.0))
-
     def _follow_sensors(self, state: State, tau: float) -> None:
         """A planned stance sole that its sensor sees off the ground (a touchdown that
         rolled the robot onto the new foot) is released, and taken back once it touches
@@ -350,7 +317,7 @@ class WalkingController:
             planned_release = (
                 upcoming is not None
                 and upcoming.side == side
-                and tau >= self._t_liftoff(self.step_index) - self.config.ramp_time
+                and tau >= upcoming.t_liftoff - self.config.ramp_time
             )
             if side == self.swinging or planned_release:
                 self.disagree[sole] = 0
@@ -364,36 +331,6 @@ class WalkingController:
             if self.disagree[sole] >= self.config.sensor_ticks:
                 contact.ramp_to(0.0 if held else 1.0)
                 self.disagree[sole] = 0
-
-    def _lateral(
-        self, tau: float, stance: str, y: float, yd: float
-    ) -> tuple[float, float, float, float]:
-        """Lateral CoM reference in single support: (y, ẏ, ÿ, CoP y), m, m/s, m/s².
-
-        With both soles flat the CoM cannot move sideways, so each single support starts
-        with the CoM near the centre line, medial of the stance sole's inner edge, and it
-        falls towards the swing side until the swing foot lands (a lateral rocking, not a
-        sway). In the coordinate ``u`` from the centre line towards the stance foot, the
-        linear inverted pendulum with the CoP at ``p`` gives, after the remaining swing
-        time ``T``, ``u(T) = p + (u - p) cosh ωT + (u̇ / ω) sinh ωT``. The CoP ``p`` is chosen
-        each tick so that ``u(T) = -a``, the mirror image of the nominal start ``a`` of the
-        symmetric gait whose CoP sits at ``p_0`` (``lateral_cop`` inside the sole centre):
-        ``a = p_0 (cosh ωT_s - 1) / (cosh ωT_s + 1)`` for the single-support time ``T_s``.
-        ``p`` is kept within the stance sole (2 mm inside its inner edge) and the CoM
-        task gets the pendulum's acceleration ``ω² (u - p)``, its PD terms zero.
-        """
-        step = self.plan.steps[self.step_index]
-        sign = 1.0 if stance == "left" else -1.0
-        w = self.omega
-        a = self._orbit(step)
-        u, ud = sign * (y - self.y_mid), sign * yd
-        T = max(step.t_touchdown - tau, 0.02)
-        c, s = np.cosh(w * T), np.sinh(w * T)
-        p = (-a - u * c - ud * s / w) / (1.0 - c)
-        inner = self.half_width - self.contacts["l_sole"].half_width
-        p = float(np.clip(p, inner + 0.002, inner + self.config.lateral_cop_reach))
-        udd = w**2 * (u - p)
-        return y, yd, sign * udd, self.y_mid + sign * p
 
     def _holds(self, sole: str) -> bool:
         """The physics level holds this sole still (in contact, not being released)."""
@@ -423,12 +360,14 @@ class WalkingController:
         levels: list[TaskLevel] = []
         swinging = SOLE.get(self.swinging)
         feet = []
+        rolls = [self.sole_roll[swinging]] if swinging else []
         for f, c in self.contacts.items():
             if c.target == 0.0 and f != swinging:
                 task = self.release[f]
-                if c.weight == 0.0:  # lost by its sensor: brought back down, sagittally
+                if c.weight == 0.0:  # lost by its sensor: brought back down, level
                     task.velocity = np.array([0.0, 0.0, -cfg.descent_speed, 0.0, 0.0, 0.0])
                     task.mask = (False, False, True, False, True, False)
+                    rolls.append(self.sole_roll[f])
                 else:  # still loaded: its motion damped out
                     task.velocity = np.zeros(6)
                     task.mask = None
@@ -439,10 +378,9 @@ class WalkingController:
                 overtime = tau_plan - self.plan.steps[self.step_index].t_touchdown
                 pos = pos - np.array([0.0, 0.0, cfg.descent_speed * overtime])
                 vel = np.array([0.0, 0.0, -cfg.descent_speed])
-            for task in (self.swing, self.swing_roll):
-                task.position = pos
-                task.velocity = np.concatenate((vel, np.zeros(3)))
-                task.acceleration = np.concatenate((acc, np.zeros(3)))
+            self.swing.position = pos
+            self.swing.velocity = np.concatenate((vel, np.zeros(3)))
+            self.swing.acceleration = np.concatenate((acc, np.zeros(3)))
             feet.append(self.swing)
         if feet:
             levels.append(TaskLevel("feet", feet))
@@ -450,22 +388,7 @@ class WalkingController:
         com_vel = np.array([*self.servo[1], 0.0])
         com_acc = np.array([*self.servo[2], 0.0])
         com_velocity = kin.J_com @ state.v
-        lateral_cop = np.nan
-        loaded = [side for side, f in SOLE.items() if self._holds(f)]
-        single = len(loaded) == 1
-        if single:
-            stance = loaded[0]
-            upcoming = self.plan.steps[min(self.step_index, len(self.plan.steps) - 1)]
-            if phase != "double" or (
-                upcoming.side != stance
-                and self.step_index < len(self.plan.steps)
-                and tau_plan >= self._t_liftoff(self.step_index) - cfg.ramp_time
-            ):
-                com_ref[1], com_vel[1], com_acc[1], lateral_cop = self._lateral(
-                    tau_plan, stance, kin.com[1], com_velocity[1]
-                )
-            else:  # a stance sole lost contact: damp the sideways motion out
-                com_ref[1], com_vel[1], com_acc[1] = kin.com[1], 0.0, 0.0
+        held = sum(self._holds(f) for f in SOLE.values())
         signals = FeedbackSignals(
             t=state.t,
             dt=cfg.dt,
@@ -476,14 +399,15 @@ class WalkingController:
             com_ref=com_ref,
             com_velocity_ref=com_vel,
             com_acceleration_ref=com_acc,
-            single_support=single,
+            single_support=held == 1,
+            lateral=held >= 1,
             omega=self.omega,
             soles=np.array([kin.pos["l_sole"][:2], kin.pos["r_sole"][:2]]),
         )
         centroidal = self.feedback.update(signals)
         levels += centroidal.levels
-        if self.swinging is not None:
-            levels.append(TaskLevel("swing_roll", [self.swing_roll]))
+        if rolls:
+            levels.append(TaskLevel("sole_roll", rolls))
         levels.append(TaskLevel("torso", [self.torso], damping=cfg.torso_damping))
         levels += centroidal.lower_levels
         levels.append(TaskLevel("posture", [self.posture]))
@@ -515,7 +439,6 @@ class WalkingController:
             "zmp_ref": np.array([*zmp_now, self.ground]),
             "com_error": centroidal.com_ref - kin.com,
             "torso_error": self.torso.error(kin)[3:],
-            "lateral_cop": lateral_cop,
             **centroidal.diagnostics,
         }
         for name, r in zip(result.level_names, result.hqp.residuals, strict=True):

@@ -12,7 +12,9 @@ contact Jacobians of Table I, level 0 holds the physics:
 * stance soles do not accelerate: ``J_s v̇ = -J̇_s v - K J_s v`` (6 rows per sole,
   world-aligned; ``K`` damps what velocity a sole still has after touchdown;
   the right-hand sides projected onto the range of ``J_s``, see :func:`consistent_rhs`;
-  a sole being released keeps its forces but not these rows);
+  a sole being released keeps its forces but not these rows; with
+  ``sole_spacing_slack`` the two soles' sideways rows become one, see
+  :func:`stance_rows`);
 * friction pyramids and normal-force bounds (:mod:`coex_ctrl.contacts`);
 * torque limits, ``-τ_max <= M_a v̇ + h_a - J_c,aᵀ f <= τ_max``;
 * joint limits as acceleration bounds: ``q̈`` such that ``q + q̇ T + ½ q̈ T²`` stays in
@@ -36,7 +38,15 @@ from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import TaskContext
 
-__all__ = ["FORCE_UNIT", "Task", "TaskLevel", "WBCResult", "WholeBodyQP", "consistent_rhs"]
+__all__ = [
+    "FORCE_UNIT",
+    "Task",
+    "TaskLevel",
+    "WBCResult",
+    "WholeBodyQP",
+    "consistent_rhs",
+    "stance_rows",
+]
 
 FORCE_UNIT = 1000.0  # N per unit of a force variable
 
@@ -103,6 +113,30 @@ def consistent_rhs(J: np.ndarray, b: np.ndarray, rank_tol: float = hqp.RANK_TOL)
     return U @ (U.T @ b)
 
 
+def stance_rows(
+    J: list[np.ndarray], drift: list[np.ndarray], spacing_slack: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The held soles' rows ``J_s`` and drifts ``J̇_s v`` (6 per sole, world-aligned,
+    [linear; angular]), stacked.
+
+    With ``spacing_slack`` and two soles, their world-y rows are replaced by their mean:
+    the soles may not slide sideways together, but the distance between them along y is
+    left to the motion. That distance is what blocks the pelvis roll of a double support
+    at second order (the hip A/A centres, 2h apart on the pelvis, sit over the sole lines:
+    a roll θ brings them 2h (1 - cos θ) closer, 1.3 mm at 7° for h = 0.088 m). A real
+    sole takes that up by rolling onto an edge (a tilt of 0.04° of each 1 m leg) and in
+    its compliance, so the roll, and with it the CoM's sideways motion, is there to first
+    order in every double support; without the slack the stack sees it only at the exact
+    level pose, and lets it drift unobserved elsewhere.
+    """
+    Js, b = np.vstack(J), np.concatenate(drift)
+    if spacing_slack and len(J) == 2:
+        keep = [0, 2, 3, 4, 5, 6, 8, 9, 10, 11]  # all but the two world-y rows
+        Js = np.vstack((Js[keep], 0.5 * (Js[1] + Js[7])))
+        b = np.concatenate((b[keep], [0.5 * (b[1] + b[7])]))
+    return Js, b
+
+
 class WholeBodyQP:
     """Assembles and solves the prioritized whole-body problem every tick.
 
@@ -115,6 +149,8 @@ class WholeBodyQP:
         with_centroidal: compute ``A_G`` and ``Ȧ_G v`` for momentum tasks.
         sole_damping: ``K`` of the stance rows ``J_s v̇ = -J̇_s v - K J_s v``, 1/s: a sole
             that lands still moving is brought to rest rather than kept sliding.
+        sole_spacing_slack: leave the sideways distance between two fully loaded held
+            soles free (:func:`stance_rows`).
     """
 
     def __init__(
@@ -126,6 +162,7 @@ class WholeBodyQP:
         joint_limit_horizon: float = 0.1,
         with_centroidal: bool = False,
         sole_damping: float = 0.0,
+        sole_spacing_slack: bool = False,
     ) -> None:
         if solver not in hqp.SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; expected one of {list(hqp.SOLVERS)}")
@@ -138,6 +175,7 @@ class WholeBodyQP:
         self.horizon = joint_limit_horizon
         self.with_centroidal = with_centroidal
         self.sole_damping = sole_damping
+        self.sole_spacing_slack = sole_spacing_slack
 
     def physics_level(
         self,
@@ -163,9 +201,9 @@ class WholeBodyQP:
         # Stance soles (not those being released): J_s v̇ = -J̇_s v, made consistent.
         held = [c for c in active if not self.contacts[c].releasing]
         if held:
-            Js = np.vstack([kin.J[c] for c in held])
+            slack = self.sole_spacing_slack and all(self.contacts[c].weight == 1.0 for c in held)
+            Js, drift = stance_rows([kin.J[c] for c in held], [kin.Jdot_v[c] for c in held], slack)
             eq_rows.append(np.hstack((Js, np.zeros((Js.shape[0], n_f)))))
-            drift = np.concatenate([kin.Jdot_v[c] for c in held])
             eq_rhs.append(consistent_rhs(Js, -drift - self.sole_damping * (Js @ v)))
         # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
         torque = np.hstack((M[6:], -Jf[:, 6:].T))

@@ -37,6 +37,7 @@ def _signals(**changes) -> FeedbackSignals:
         com_velocity_ref=np.zeros(3),
         com_acceleration_ref=np.zeros(3),
         single_support=True,
+        lateral=True,
         omega=OMEGA,
         soles=np.array([[0.0, 0.088], [0.0, -0.088]]),
     )
@@ -94,23 +95,22 @@ def test_bac_double_support_force_share_follows_the_desired_zmp() -> None:
     bac = AdmittanceFeedback(mass=120.0)
     on_left = _signals(single_support=False, zmp_ref=np.array([0.0, 0.088]))
     assert bac.update(on_left).force_share == pytest.approx(1.0)
-    middle = _signals(single_support=False)
+    middle = _signals(single_support=False, lateral=False)
     assert AdmittanceFeedback(mass=120.0).update(middle).force_share == pytest.approx(0.5)
     assert AdmittanceFeedback(mass=120.0).update(_signals()).force_share is None
 
 
-def test_com_level_keeps_lateral_row_in_single_support_only() -> None:
-    zif = ZmpImpedanceFeedback(mass=120.0)
-    assert zif.update(_signals(single_support=True)).levels[0].tasks[0].mask == (
-        True,
-        True,
-        True,
-    )
-    assert zif.update(_signals(single_support=False)).levels[0].tasks[0].mask == (
-        True,
-        False,
-        True,
-    )
+def test_com_level_keeps_lateral_row_only_where_the_com_can_move_sideways() -> None:
+    """The y row follows ``lateral``, not the number of soles: a double support whose soles'
+    spacing the stack leaves free keeps it."""
+    for feedback in (ZmpImpedanceFeedback(mass=120.0), AdmittanceFeedback(mass=120.0)):
+        for single, lateral in ((True, True), (False, True), (False, False)):
+            cmd = feedback.update(_signals(single_support=single, lateral=lateral))
+            assert cmd.levels[0].tasks[0].mask == (True, lateral, True)
+    cmc = MomentumFeedback(mass=120.0)
+    for lateral in (True, False):
+        mask = cmc.update(_signals(single_support=False, lateral=lateral)).levels[0].tasks[0].mask
+        assert mask[:3] == (True, lateral, True)
 
 
 def test_cmc_rows_are_the_centroidal_momentum_rates(model: RobotModel) -> None:
@@ -127,6 +127,7 @@ def test_cmc_rows_are_the_centroidal_momentum_rates(model: RobotModel) -> None:
         com_velocity=kin.J_com @ v,
         com_ref=kin.com + np.array([0.01, -0.02, 0.0]),
         single_support=False,
+        lateral=False,
     )
     cmd = cmc.update(s)
     A, b = cmd.levels[0].tasks[0].equations(ctx)

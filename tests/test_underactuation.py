@@ -15,6 +15,7 @@ from mujoco import mju_mat2Quat
 from coex_ctrl.kinematics import compute
 from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import quat_to_rot, rotation_about, rotation_log
+from coex_ctrl.wbc import stance_rows
 from sim.subjects import coupled_spec, study_wearer
 from sim.world import standing_pose
 
@@ -50,10 +51,16 @@ def test_first_order_pelvis_motions_with_both_soles_flat(stance) -> None:
 
 
 def _hold_feet(
-    model: RobotModel, q: np.ndarray, pelvis_target: dict[str, float], iterations: int = 200
+    model: RobotModel,
+    q: np.ndarray,
+    pelvis_target: dict[str, float],
+    iterations: int = 200,
+    spacing_slack: bool = False,
 ) -> tuple[np.ndarray, float]:
     """Gauss-Newton: both soles exactly where they are, the pelvis moved along the given
-    axes only (world x, y, z in m; roll in rad), everything else free.
+    axes only (world x, y, z in m; roll in rad), everything else free. With
+    ``spacing_slack`` the soles' rows are the stack's (:func:`coex_ctrl.wbc.stance_rows`):
+    their sideways distance is free.
 
     Returns the configuration and the smallest error of the soles and the pelvis task
     met on the way.
@@ -68,11 +75,14 @@ def _hold_feet(
     best = np.inf
     for _ in range(iterations):
         kin = compute(model, x, np.zeros(model.nv), [*FEET, "torso"])
-        errors, rows = [], []
-        for f in FEET:
-            p, R = sole_pose[f]
-            errors += [p - kin.pos[f], rotation_log(R @ kin.rot[f].T)]
-            rows.append(kin.J[f])
+        sole_errors = [
+            np.concatenate(
+                (sole_pose[f][0] - kin.pos[f], rotation_log(sole_pose[f][1] @ kin.rot[f].T))
+            )
+            for f in FEET
+        ]
+        J_soles, e_soles = stance_rows([kin.J[f] for f in FEET], sole_errors, spacing_slack)
+        errors, rows = [e_soles], [J_soles]
         pelvis_error = np.concatenate(
             (p_ref - kin.pos["torso"], rotation_log(R_ref @ kin.rot["torso"].T))
         )
@@ -118,3 +128,20 @@ def test_pelvis_roll_is_blocked_at_second_order(stance) -> None:
     e5 = _hold_feet(model, q, {"roll": 0.05})[1]
     assert e1 > 1e-6  # far above round-off: not reachable
     assert 20.0 < e5 / e1 < 30.0  # quadratic: 5² = 25
+
+
+def test_sole_spacing_slack_frees_the_double_support_roll(stance) -> None:
+    """With the soles' sideways distance left free (the stack's double-support rows,
+    :func:`coex_ctrl.wbc.stance_rows`) a pelvis roll of 0.05 rad is reached to round-off;
+    the soles keep their mean sideways position and come 2h (1 - cos θ) closer, 0.22 mm:
+    what rolling on an edge and the sole's compliance take up."""
+    model, q = stance
+    x, error = _hold_feet(model, q, {"roll": 0.05}, spacing_slack=True)
+    assert error < 1e-10, error
+    before = compute(model, q, np.zeros(model.nv), list(FEET))
+    after = compute(model, x, np.zeros(model.nv), list(FEET))
+    y0 = np.array([before.pos[f][1] for f in FEET])
+    y1 = np.array([after.pos[f][1] for f in FEET])
+    assert abs(y1.sum() - y0.sum()) < 1e-10
+    squeeze = (y0[0] - y0[1]) - (y1[0] - y1[1])
+    assert squeeze == pytest.approx((y0[0] - y0[1]) * (1 - np.cos(0.05)), rel=1e-3)

@@ -1,4 +1,4 @@
-"""The walking controller: phase machine, swing, lateral rocking, on the closed loop.
+"""The walking controller: phase machine, swing, lateral sway, on the closed loop.
 
 The walk is not yet robust to the nominal wearer's model (see the README's walking
 status); these tests pin down what already holds with the simulated wearer's own model.
@@ -60,21 +60,35 @@ def test_phases_follow_the_plan(first_steps) -> None:
     assert sequence[:4] == [PHASES["double"], PHASES["right"], PHASES["double"], PHASES["left"]]
 
 
-def test_lateral_cop_stays_in_the_stance_sole(first_steps) -> None:
-    """The lateral law asks for a CoP inside the stance sole (2 mm from its inner edge)."""
-    controller, result, _ = first_steps
-    d = result.trace.diagnostics
-    phase, cop = d["phase"].astype(int), d["lateral_cop"]
-    half = controller.half_width
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        u = sign * (cop[phase == PHASES[side]] - controller.y_mid)
-        assert u.size > 0
-        assert np.all(u >= half - 0.07 + 0.002 - 1e-12) and np.all(u <= half + 1e-12)
+def _pelvis_roll(q: np.ndarray) -> np.ndarray:
+    """(N,) roll of the floating base, rad, from the (N, nq) configurations."""
+    w, x, y, z = q[:, 3:7].T
+    return np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+
+
+def test_lateral_sway_uses_double_support_and_spares_the_hip_limits(first_steps) -> None:
+    """The CoM moves sideways in double support too (the soles' spacing slack), by at
+    least 5 mm in some double support after the first step; the pelvis roll that carries
+    the sway stays within 0.2 rad and the hip A/A joints 0.1 rad inside their limits."""
+    controller, result, world = first_steps
+    trace = result.trace
+    phase = trace.diagnostics["phase"].astype(int)
+    y = trace.com[:, 1]
+    travel, start = [], None
+    for k in range(1, len(phase)):
+        if phase[k] == PHASES["double"] and phase[k - 1] != PHASES["double"]:
+            start = k
+        elif phase[k] != PHASES["double"] and phase[k - 1] == PHASES["double"] and start:
+            travel.append(abs(y[k] - y[start]))
+    assert travel and max(travel) > 0.005, travel
+    assert np.abs(_pelvis_roll(trace.q)).max() < 0.2
+    hip_aa = trace.q[:, [7, 11]]
+    limit = controller.model.q_upper[[0, 4]]
+    assert np.all(np.abs(hip_aa) < limit - 0.1)
 
 
 def test_zmp_stays_in_the_support_polygon(first_steps) -> None:
-    """On 99 % of the samples; in single support it rides the stance sole's inner edge
-    (within the contact points' 1e-5 m), where the lateral rocking puts it."""
+    """On 99 % of the samples (within the contact points' EDGE_TOL)."""
     _, result, _ = first_steps
     margin = zmp_margin(result.trace)
     assert np.mean(margin[np.isfinite(margin)] >= -EDGE_TOL) >= 0.99

@@ -17,7 +17,7 @@ divergent component of motion (DCM) ``ξ = c + ċ / ω``:
 
 Tuning (default): ``k_ξ`` = 2.0 1/s (DCM convergence beyond the pendulum's own ω),
 ``A`` = 2.0 1/s (CoM admittance), ``T_l`` = 1.0 s, ``|δ| <= 0.05`` m. The y axis of the CoM
-is tracked in single support only.
+is tracked when it can move (``FeedbackSignals.lateral``).
 """
 
 from __future__ import annotations
@@ -65,8 +65,8 @@ class AdmittanceFeedback:
         xi_ref = s.com_ref[:2] + s.com_velocity_ref[:2] / w
         p_d = s.zmp_ref + (1.0 + self.k_dcm / w) * (xi - xi_ref)
         error = np.where(np.isfinite(s.zmp), s.zmp - p_d, 0.0)
-        if not s.single_support:
-            error[1] = 0.0  # the CoM cannot move sideways in double support
+        if not s.lateral:
+            error[1] = 0.0  # the CoM cannot move sideways
         rate = self.admittance * error - self.delta / self.leak_time
         self.delta = np.clip(self.delta + s.dt * rate, -self.max_shift, self.max_shift)
         level = com_task(self.task, s, self.delta, rate, np.zeros(2))

@@ -27,7 +27,11 @@ class FeedbackSignals:
         zmp: (2,) measured ZMP (the sensors' CoP of all contacts); NaN without contact.
         zmp_ref: (2,) the plan's ZMP reference.
         com_ref, com_velocity_ref, com_acceleration_ref: (3,) the preview servo's CoM.
-        single_support: one foot on the ground (the CoM's y can move only then).
+        single_support: one sole held by the stack.
+        lateral: the CoM's y is controlled: in single support, where pelvis roll about the
+            stance hip A/A moves it, and in double support when the stack leaves the soles'
+            sideways spacing free (:func:`coex_ctrl.wbc.stance_rows`); otherwise the
+            pelvis cannot translate sideways.
         omega: natural frequency of the linear inverted pendulum, sqrt(g / z), rad/s.
         soles: (2, 2) (x, y) of the left and right sole centres, m.
     """
@@ -42,6 +46,7 @@ class FeedbackSignals:
     com_velocity_ref: np.ndarray
     com_acceleration_ref: np.ndarray
     single_support: bool
+    lateral: bool
     omega: float
     soles: np.ndarray
 
@@ -88,11 +93,11 @@ def com_task(
         offset, rate, accel: (2,) the feedback's shift of the CoM reference (m) and its
             first and second time derivatives.
 
-    The y row is kept only in single support: with both soles flat the pelvis cannot
-    translate sideways, and asking for it would drive the blocked roll mode.
+    The y row is kept only when ``s.lateral``: with both soles flat and rigidly spaced the
+    pelvis cannot translate sideways, and asking for it would drive the blocked roll mode.
     """
     task.position = s.com_ref + np.array([*offset, 0.0])
     task.velocity = s.com_velocity_ref + np.array([*rate, 0.0])
     task.acceleration = s.com_acceleration_ref + np.array([*accel, 0.0])
-    task.mask = (True, s.single_support, True)
+    task.mask = (True, s.lateral, True)
     return TaskLevel("com", [task])

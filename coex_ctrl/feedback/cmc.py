@@ -11,8 +11,7 @@ The stack's CoM level becomes momentum-rate tasks through the centroidal momentu
 
       ṗ_des = m (c̈_ref + K_p (c_ref - c) + K_d (ċ_ref - ċ))
 
-  x and z always, y in single support only (the pelvis cannot translate sideways in
-  double support);
+  x and z always, y when the CoM can move sideways (``FeedbackSignals.lateral``);
 * angular momentum rate about the CoM (N m), a damper returning the angular momentum to
   zero, ``L̇_des = -K_L L`` with ``L = (A_G v)`` angular, on roll and pitch, at a level
   below the torso orientation: as in Lee and Goswami, where linear and angular momentum
@@ -81,7 +80,7 @@ class MomentumFeedback:
             + self.kd * (s.com_velocity_ref - s.com_velocity)
         )
         self.linear.rate = np.concatenate((self.mass * accel, np.zeros(3)))
-        self.linear.mask = (True, s.single_support, True, False, False, False)
+        self.linear.mask = (True, s.lateral, True, False, False, False)
         return CentroidalCommand(
             [TaskLevel("momentum", [self.linear])],
             s.com_ref.copy(),
