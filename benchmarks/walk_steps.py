@@ -1,4 +1,4 @@
-"""First steps of the walking controller: falls, QP failures, landing errors, lateral rocking.
+"""First steps of the walking controller: falls, QP failures, landing errors, lateral sway.
 
 Runs each given wearer for the given time on a straight walk (ten steps of 0.08 m, period
 0.6 s, first swing left) with each feedback law, the controller's model either the

@@ -91,7 +91,9 @@ class WalkingConfig:
         gait: footstep plan parameters (the step width is replaced by the measured
             distance between the initial sole lines, see the module docstring).
         feedback: "zif", "bac" or "cmc" (:mod:`coex_ctrl.feedback`).
-        clearance: swing-foot height at mid-swing, m.
+        clearance: swing-foot height at mid-swing, m (in 10 s of the pushed paper walk,
+            four wearers x ZIF and CMC, 2 of 8 walks stood with 0.04 m, 6 of 8 with
+            0.025 m).
         kp_swing, kd_swing: swing-foot position and orientation task.
         kp_com, kd_com: CoM task (or the CMC's linear momentum PD, per unit mass).
         kp_torso, kd_torso: torso orientation task.
@@ -115,7 +117,7 @@ class WalkingConfig:
 
     gait: GaitParameters = field(default_factory=GaitParameters)
     feedback: str = "zif"
-    clearance: float = 0.04
+    clearance: float = 0.025
     kp_swing: float = 400.0
     kd_swing: float = 40.0
     kp_com: float = 200.0

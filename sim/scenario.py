@@ -85,7 +85,7 @@ class GaitSection:
     n_steps: int = _f(10, "walking: number of steps", 1, 1000)
     t_start: float = _f(2.75, "walking: quiet double stance before the first step, s", 0.0, 100.0)
     first_swing: str = _f("left", "walking: the foot that swings first", choices=("left", "right"))
-    clearance: float = _f(0.04, "walking: swing-foot height at mid-swing, m", 0.0, 0.2)
+    clearance: float = _f(0.025, "walking: swing-foot height at mid-swing, m", 0.0, 0.2)
 
 
 @dataclass(frozen=True)

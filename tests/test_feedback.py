@@ -166,3 +166,16 @@ def test_released_sole_keeps_forces_but_not_the_stance_rows(model: RobotModel) -
     assert level.A.shape[0] == 6 + 6 and Jc.shape[0] == 24
     contacts["r_sole"].advance(1.0)
     assert contacts["r_sole"].weight == 0.0 and not contacts["r_sole"].releasing
+
+
+def test_bac_sideways_admittance_runs_in_single_support_only() -> None:
+    """A sideways ZMP error moves the CoM reference in single support; in double support
+    (the CoM's y still tracked) the force split acts instead and the shift stays zero."""
+    error = np.array([0.0, 0.02])
+    single, double = AdmittanceFeedback(mass=120.0), AdmittanceFeedback(mass=120.0)
+    for _ in range(100):
+        single.update(_signals(zmp=error))
+        cmd = double.update(_signals(zmp=error, single_support=False))
+    assert single.delta[1] > 0.0
+    assert double.delta[1] == 0.0
+    assert cmd.levels[0].tasks[0].mask == (True, True, True)

@@ -17,7 +17,10 @@ divergent component of motion (DCM) ``ξ = c + ċ / ω``:
 
 Tuning (default): ``k_ξ`` = 2.0 1/s (DCM convergence beyond the pendulum's own ω),
 ``A`` = 2.0 1/s (CoM admittance), ``T_l`` = 1.0 s, ``|δ| <= 0.05`` m. The y axis of the CoM
-is tracked when it can move (``FeedbackSignals.lateral``).
+is tracked when it can move (``FeedbackSignals.lateral``), its admittance runs in single
+support only: in double support the force split acts on the sideways ZMP already (with
+both, wearers 2 and 12 fell 5.0 and 4.3 s into the pushed paper walk, with the split
+alone at 9.1 and 8.1 s).
 """
 
 from __future__ import annotations
@@ -65,8 +68,8 @@ class AdmittanceFeedback:
         xi_ref = s.com_ref[:2] + s.com_velocity_ref[:2] / w
         p_d = s.zmp_ref + (1.0 + self.k_dcm / w) * (xi - xi_ref)
         error = np.where(np.isfinite(s.zmp), s.zmp - p_d, 0.0)
-        if not s.lateral:
-            error[1] = 0.0  # the CoM cannot move sideways
+        if not s.single_support:
+            error[1] = 0.0  # sideways, the force split acts in double support (docstring)
         rate = self.admittance * error - self.delta / self.leak_time
         self.delta = np.clip(self.delta + s.dt * rate, -self.max_shift, self.max_shift)
         level = com_task(self.task, s, self.delta, rate, np.zeros(2))
