@@ -46,9 +46,9 @@ on an edge and their compliance). A ZMP reference through the sole centres (±0.
 asks the preview servo for a ±4 cm sway, a pelvis roll near the hip A/A limits; with the
 rocking of a CoM kept between the soles (ZMP at the inner edges, no double-support
 control) every touchdown came with a sideways velocity that the next steps ratcheted up.
-``zmp_inset`` = 0.026 m (ZMP lines at ±0.062 m) was the best of the insets measured
-(README, walking): the CoM crosses over each stance sole's inner edge, where the CoP can
-hold it, with a pelvis roll of about ±10°.
+``zmp_inset`` = 0.026 m (ZMP lines at ±0.062 m) was the best of the insets tried
+(README, walking): the CoM sways towards each stance sole's inner edge, 18 mm from the
+centre line, where the CoP can start to hold it, with the pelvis roll within about ±10°.
 
 Frames: world (z up, x forward); the plan walks along +x from the initial feet.
 """

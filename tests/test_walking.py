@@ -161,3 +161,40 @@ def test_paper_run_writes_its_metrics(tmp_path) -> None:
     assert row["walk"] == "push" and row["controller"] == "cmc" and row["wearer"] == 2
     assert row["fell"] is None and row["qp_failed"] == 0  # 3 s: stance and the first step
     assert row["inside"] == metrics["zmp_inside_fraction"]
+
+
+# Measured by benchmarks/paper_runs.py (the same scenario, so the same first 8 s): the
+# pushed walks that still fall before 8 s. strict: a walk that starts to stand shows up.
+FALLS_BEFORE_8S: dict[tuple[str, int], str] = {
+    ("zif", 2): "falls 7.02 s into the pushed walk (README, walking)",
+}
+
+
+@pytest.mark.parametrize("wearer", [2, 12], ids=["light", "heavy"])
+@pytest.mark.parametrize("controller", ["zif", "bac", "cmc"])
+def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path, request) -> None:
+    """scenarios/paper_push.toml for 8 s (the pushes at 5.61 s, +x, and 7.41 s, -y), the
+    controller's model the nominal wearer's: no fall, and the CoM's forward progress over
+    the last step period within 10 % of the plan's (the ZMP reference over the same
+    window, both averaged over the period)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from sim.experiment import run_scenario
+    from sim.scenario import load_scenario
+
+    reason = FALLS_BEFORE_8S.get((controller, wearer))
+    if reason:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
+    scenario = load_scenario(Path(__file__).resolve().parent.parent / "scenarios/paper_push.toml")
+    scenario = scenario.replace(
+        wearer=wearer, duration=8.0, controller=replace(scenario.controller, name=controller)
+    )
+    result, _, _ = run_scenario(scenario, tmp_path / "walk", rrd=False)
+    assert not result.outcome.fell, result.outcome.fall_reason
+    trace = result.trace
+    window = trace.t > trace.t[-1] - scenario.gait.step_period
+    progress = trace.com[window, 0].mean() - trace.com[0, 0]
+    planned = trace.zmp_ref[window, 0].mean() - trace.zmp_ref[0, 0]
+    assert planned > 0.5
+    assert abs(progress - planned) <= 0.1 * planned, (progress, planned)
