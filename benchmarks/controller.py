@@ -1,18 +1,26 @@
-"""Time the balance controller's tick on the standing scenario, for every HQP back-end.
+"""Time the controller's tick on a walking scenario, part by part, against references.
 
-Runs scenarios/balance.toml (wearer 2, nominal-wearer model) in closed loop for a few
-seconds per back-end and reports, per tick, the median and 99th percentile of:
-kinematics (Table I), model (M and the MNE's C and G), QP build, solve, and the whole
-tick; and how
-many ticks the back-end failed (the controller then sends its safe command). Timings
-are never pass/fail: the machine is noisy.
+Runs a scenario (``scenarios/walk.toml`` by default: ten steps, centroidal momentum
+control, the nominal wearer) in closed loop at 1 kHz, once per HQP back-end asked for,
+and reports per tick the median and 99th percentile (ms) of: the sensors (``sim.sensors``),
+kinematics (Table I: 3 frames, CoM), model (M, C, G by Table IV, A_G), QP build, solve,
+the rest of the controller (gait, feedback, references, diagnostics), the whole tick and
+MuJoCo's ``mj_step``. The ratios are measured in the same run: our kinematics + model
+against Pinocchio computing the same quantities (benchmarks/dynamics.py's set) at the
+ticks' own states on the same tree (models/coex.xml), and the tick against ``mj_step``.
+Then the scenario runs as ``coex-sim run`` runs it (trace, metrics and ``.rrd``) for
+``--run-duration`` simulated seconds, and its wall time is printed. Timings are never
+pass/fail: the machine is noisy.
 
-Usage: python benchmarks/controller.py [--duration 2.0]
+Usage: python benchmarks/controller.py [--scenario scenarios/walk.toml] [--duration 6]
+       [--solvers cascade:daqp cascade:osqp] [--run-duration 20]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import tempfile
 import time
 import warnings
 from dataclasses import replace
@@ -20,57 +28,114 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from coex_ctrl.hqp import SOLVERS
 from sim import experiment
-from sim.scenario import load_scenario
+from sim.scenario import Scenario, ScenarioError, load_scenario
 from sim.sensors import Sensors
 
-BALANCE = Path(__file__).resolve().parent.parent / "scenarios" / "balance.toml"
+ROOT = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("dynamics_bench", ROOT / "benchmarks/dynamics.py")
+dynamics_bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(dynamics_bench)
+
+PARTS = ("sensors", "kinematics", "model", "build", "solve", "rest", "tick", "mj_step")
 
 
-def measure(solver: str, duration: float) -> dict[str, np.ndarray]:
-    scenario = load_scenario(BALANCE)
-    scenario = scenario.replace(controller=replace(scenario.controller, solver=solver))
+def measure(scenario: Scenario, duration: float) -> tuple[dict[str, np.ndarray], list]:
+    """Per-tick part times (s) of one closed-loop run, and the ticks' (q, v)."""
     world = experiment.make_world(scenario)
     controller = experiment.build_controller(
         scenario, experiment.controller_model(scenario, world.wearer)
     )
     sensors = Sensors(world.model, world.foot_geoms, world.sole_sites)
     m, d = world.model, world.data
-    rows = {"kinematics": [], "model": [], "build": [], "solve": [], "tick": [], "failed": []}
+    rows: dict[str, list] = {k: [] for k in (*PARTS, "failed")}
+    states = []
     for _ in range(round(duration / m.opt.timestep)):
-        state = sensors.read(d)
         t0 = time.perf_counter()
+        state = sensors.read(d)
+        t1 = time.perf_counter()
         command = controller.step(state)
-        rows["tick"].append(time.perf_counter() - t0)
-        for key in ("kinematics", "model", "build", "solve"):
-            rows[key].append(command.diagnostics[f"{key}_time"])
-        rows["failed"].append(command.diagnostics["qp_status"])
+        t2 = time.perf_counter()
         d.ctrl[:] = command.tau
         mujoco.mj_step(m, d)
-    return {k: np.asarray(v) for k, v in rows.items()}
+        t3 = time.perf_counter()
+        parts = {k: command.diagnostics[f"{k}_time"] for k in PARTS[1:5]}
+        for key, value in parts.items():
+            rows[key].append(value)
+        rows["sensors"].append(t1 - t0)
+        rows["tick"].append(t2 - t1)
+        rows["rest"].append(t2 - t1 - sum(parts.values()))
+        rows["mj_step"].append(t3 - t2)
+        rows["failed"].append(command.diagnostics["qp_status"] == 1)
+        states.append((state.q.copy(), state.v.copy()))
+    return {k: np.asarray(v) for k, v in rows.items()}, states
+
+
+def pinocchio_times(states: list) -> np.ndarray:
+    """Pinocchio's time (s) for the dynamics set at each state (models/coex.xml's tree)."""
+    path = str(ROOT / "models" / "coex.xml")
+    pm = pin.buildModelFromMJCF(path)
+    pd = pm.createData()
+    fids = [pm.getFrameId(name, pin.OP_FRAME) for name in dynamics_bench.FRAMES]
+    pin_states = [(np.concatenate((q[:3], q[4:7], q[3:4], q[7:])), v) for q, v in states]
+    return 1e-6 * dynamics_bench.time_calls(
+        lambda q, v: dynamics_bench.pinocchio_set(pm, pd, fids, q, v), pin_states
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=2.0, help="simulated s per back-end")
+    parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "walk.toml"))
+    parser.add_argument("--duration", type=float, default=6.0, help="simulated s per back-end")
+    parser.add_argument(
+        "--solvers", nargs="+", default=None, choices=SOLVERS, help="default: the scenario's"
+    )
+    parser.add_argument(
+        "--run-duration", type=float, default=20.0, help="simulated s of the full run (0: skip)"
+    )
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    print(f"balance controller, wearer 2, {args.duration:g} s at 1 kHz per back-end (ms)")
-    names = ("kinematics", "model", "build", "solve", "tick")
-    print(f"{'back-end':15s} " + " ".join(f"{n:>13s}" for n in names) + " failed")
-    print(f"{'':15s}" + " median   p99" * len(names))
-    for solver in SOLVERS:
+    scenario = load_scenario(args.scenario)
+    solvers = args.solvers or [scenario.controller.solver]
+    print(
+        f"{scenario.name}: {scenario.controller.name}, wearer {scenario.wearer}, "
+        f"{args.duration:g} s at 1 kHz per back-end (ms per tick)"
+    )
+    print(f"{'back-end':13s} " + " ".join(f"{n:>13s}" for n in PARTS) + " failed")
+    print(f"{'':13s}" + " median   p99" * len(PARTS))
+    for solver in solvers:
         try:
-            r = measure(solver, args.duration)
-        except ValueError as err:
-            print(f"{solver:15s} not usable here: {err}")
+            run = scenario.replace(controller=replace(scenario.controller, solver=solver))
+            r, states = measure(run, args.duration)
+        except (ScenarioError, ValueError) as err:
+            print(f"{solver:13s} not usable here: {err}")
             continue
         cells = [
-            f"{1e3 * np.median(r[k]):6.3f} {1e3 * np.percentile(r[k], 99):6.3f}" for k in names
+            f"{1e3 * np.median(r[k]):6.3f} {1e3 * np.percentile(r[k], 99):6.3f}" for k in PARTS
         ]
-        print(f"{solver:15s} " + " ".join(cells) + f" {int(r['failed'].sum()):5d}")
+        print(f"{solver:13s} " + " ".join(cells) + f" {int(r['failed'].sum()):5d}")
+        ours = r["kinematics"] + r["model"]
+        ref = pinocchio_times(states)
+        print(
+            f"{'':13s} kinematics + model / Pinocchio (same states, same tree): "
+            f"{np.median(ours) / np.median(ref):.1f} (median {1e3 * np.median(ours):.3f} "
+            f"vs {1e3 * np.median(ref):.3f} ms); tick / mj_step: "
+            f"{np.median(r['tick']) / np.median(r['mj_step']):.0f}"
+        )
+    if args.run_duration > 0:
+        full = scenario.replace(duration=args.run_duration)
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            result, _, _ = experiment.run_scenario(full, Path(tmp) / "run", rrd=True)
+            wall = time.perf_counter() - t0
+        outcome = "fell" if result.outcome.fell else "stood"
+        print(
+            f"full run ({args.run_duration:g} s, {scenario.controller.solver}, trace, metrics "
+            f"and .rrd): {wall:.1f} s wall ({result.wall_time:.1f} s in the loop), {outcome}"
+        )
 
 
 if __name__ == "__main__":

@@ -27,8 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def ours(model: RobotModel, q: np.ndarray, v: np.ndarray) -> None:
     kinematics.compute(model, q, v, FRAMES)
-    dynamics.mass_and_mne(model, q, v)
-    dynamics.centroidal_map(model, q, v)
+    dynamics.compute_all_terms(model, q, v, centroidal=True)
 
 
 def pinocchio_set(pm: pin.Model, pd: pin.Data, fids: list[int], q: np.ndarray, v: np.ndarray):

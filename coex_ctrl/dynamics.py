@@ -10,6 +10,10 @@ The floating base enters through ``J_0`` (Table IV line 2). The seed takes ``J_0
 a base velocity ordered ``[angular; linear]``; with ``v``'s base block ordered
 ``[linear; angular]``, ``J_0`` is the block swap ``[[0, 1], [1, 0]]``, and the base rows
 of every result are ``J_0ᵀ f_0``, the same rule as ``τ_i = s_iᵀ f_i`` for a joint.
+
+The recursions a control tick runs (the forward pass, the sums towards the base, the
+MNE's products, M and A_G) are compiled by numba (``njit``, cached on disk after the first
+call) and take the model's arrays; the public functions check their input and call them.
 """
 
 from __future__ import annotations
@@ -18,13 +22,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from coex_ctrl.kinematics import jcalc, link_placements
+from coex_ctrl.kinematics import _jcalc, link_placements, tree
 from coex_ctrl.model import HINGE, RobotModel
 from coex_ctrl.spatial import crf, crm, cross, plucker, quat_to_rot, skew
 
 __all__ = [
+    "AllTerms",
     "centroidal_map",
+    "compute_all_terms",
     "floating_base_inverse_dynamics",
     "generalized_gravity",
     "inverse_dynamics",
@@ -46,6 +53,7 @@ class _ForwardPass:
     Jdot: np.ndarray | None  # (n, 6, nv) J̇_i with a_i = J_i v̇ + J̇_i v
 
 
+@njit(cache=True)
 def _J0(nv: int) -> np.ndarray:
     """``J_0`` (6 x nv): the base's spatial velocity [ω; v] from v's base block [v; ω]."""
     J0 = np.zeros((6, nv))
@@ -54,37 +62,52 @@ def _J0(nv: int) -> np.ndarray:
     return J0
 
 
-def _motion_subspace(model: RobotModel, i: int) -> np.ndarray:
+@njit(cache=True)
+def _motion_subspace(joint_type: int, axis: np.ndarray) -> np.ndarray:
     """``s_i`` of jcalc (Table III/IV line 4): [axis; 0] for a hinge, [0; axis] for a slide."""
     s = np.zeros(6)
-    if model.joint_type[i] == HINGE:
-        s[:3] = model.axis[i]
+    if joint_type == HINGE:
+        s[:3] = axis
     else:
-        s[3:] = model.axis[i]
+        s[3:] = axis
     return s
 
 
 def _forward(model: RobotModel, q: np.ndarray, v: np.ndarray | None) -> _ForwardPass:
     """Table IV lines 1-11 (without the forces): transforms, J_i, J̇_i, v_i and g_i."""
-    n, nv = model.n_links, model.nv
+    with_velocity = v is not None
+    Xup, S, J, g, vel, Jdot = _forward_pass(
+        tree(model), model.gravity, q, v if with_velocity else np.zeros(model.nv), with_velocity
+    )
+    if not with_velocity:
+        return _ForwardPass(Xup, S, J, g, None, None)
+    return _ForwardPass(Xup, S, J, g, vel, Jdot)
+
+
+@njit(cache=True)
+def _forward_pass(
+    tree: tuple, gravity: np.ndarray, q: np.ndarray, v: np.ndarray, with_velocity: bool
+) -> tuple:
+    """:func:`_forward`'s recursion; ``vel`` and ``Jdot`` are zero without velocities."""
+    parent, joint_type, axis = tree[0], tree[1], tree[2]
+    n, nv = len(parent), len(v)
     Xup = np.zeros((n, 6, 6))
     S = np.zeros((n, 6))
     J = np.zeros((n, 6, nv))
     g = np.zeros((n, 6))
+    vel = np.zeros((n, 6))
+    Jdot = np.zeros((n, 6, nv))  # line 2: J̇_0 = 0
     R0 = quat_to_rot(q[3:7])
     J[0] = _J0(nv)  # line 2: J_0
-    g[0, 3:] = -R0.T @ model.gravity  # line 2: g_0 = -g, in base coordinates
-    with_velocity = v is not None
+    g[0, 3:] = -R0.T @ gravity  # line 2: g_0 = -g, in base coordinates
     if with_velocity:
-        vel = np.zeros((n, 6))
-        Jdot = np.zeros((n, 6, nv))  # line 2: J̇_0 = 0
         vel[0] = J[0] @ v  # line 1: v_0 = v_fb
     for i in range(1, n):
-        lam, k = model.parent[i], 5 + i
-        E, r = jcalc(model, i, q[6 + i])  # line 4
-        X = plucker(E.T, r)  # line 5: ^iX_λ(i) = X_J X_T(i)
+        lam, k = parent[i], 5 + i
+        E, r = _jcalc(tree, i, q[6 + i])  # line 4
+        X = plucker(E.T.copy(), r)  # line 5: ^iX_λ(i) = X_J X_T(i)
         Xup[i] = X
-        S[i] = s = _motion_subspace(model, i)
+        S[i] = s = _motion_subspace(joint_type[i], axis[i])
         J[i] = X @ J[lam]  # line 8: J_i = [^iX_λ J_λ  s_i]
         J[i][:, k] = s
         g[i] = X @ g[lam]  # line 9: g_i = ^iX_λ g_λ
@@ -92,9 +115,7 @@ def _forward(model: RobotModel, q: np.ndarray, v: np.ndarray | None) -> _Forward
             vel[i] = X @ vel[lam] + s * v[k]  # line 7
             Jdot[i] = X @ Jdot[lam]  # line 9: J̇_i = [^iX_λ J̇_λ  v_i × s_i]
             Jdot[i][:, k] = crm(vel[i]) @ s
-    if not with_velocity:
-        return _ForwardPass(Xup, S, J, g, None, None)
-    return _ForwardPass(Xup, S, J, g, vel, Jdot)
+    return Xup, S, J, g, vel, Jdot
 
 
 def _backward(model: RobotModel, fw: _ForwardPass, per_link: np.ndarray) -> np.ndarray:
@@ -103,18 +124,31 @@ def _backward(model: RobotModel, fw: _ForwardPass, per_link: np.ndarray) -> np.n
     ``per_link[λ(i)] += ^λ(i)X_i^* per_link[i]`` from the leaves to the base, with
     ``^λ(i)X_i^* = ^iX_λ(i)ᵀ`` (Table III line 6). Returns the accumulated copy.
     """
+    if per_link.ndim == 2:
+        return _sum_to_base(model.parent, fw.Xup, per_link[:, :, None])[:, :, 0]
+    return _sum_to_base(model.parent, fw.Xup, per_link)
+
+
+@njit(cache=True)
+def _sum_to_base(parent: np.ndarray, Xup: np.ndarray, per_link: np.ndarray) -> np.ndarray:
+    """:func:`_backward` on (n, 6, k) force matrices."""
     acc = per_link.copy()
-    for i in range(model.n_links - 1, 0, -1):
-        acc[model.parent[i]] += fw.Xup[i].T @ acc[i]
+    for i in range(len(parent) - 1, 0, -1):
+        acc[parent[i]] += Xup[i].T @ acc[i]
     return acc
 
 
-def _composite_inertias(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+@njit(cache=True)
+def _composite(parent: np.ndarray, Xup: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """Composite inertias, Table III lines 14 and 17: I_λ += ^λX_i^T I_i ^iX_λ, leaves first."""
-    Ic = model.inertia.copy()
-    for i in range(model.n_links - 1, 0, -1):
-        Ic[model.parent[i]] += fw.Xup[i].T @ Ic[i] @ fw.Xup[i]
+    Ic = inertia.copy()
+    for i in range(len(parent) - 1, 0, -1):
+        Ic[parent[i]] += Xup[i].T @ Ic[i] @ Xup[i]
     return Ic
+
+
+def _composite_inertias(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+    return _composite(model.parent, fw.Xup, model.inertia)
 
 
 def _generalized(model: RobotModel, fw: _ForwardPass, f: np.ndarray) -> np.ndarray:
@@ -123,10 +157,19 @@ def _generalized(model: RobotModel, fw: _ForwardPass, f: np.ndarray) -> np.ndarr
     Joint rows are ``s_iᵀ f_i`` (line 23) and the base rows ``J_0ᵀ f_0`` (lines 25-26).
     ``f`` is (n, 6) for vectors or (n, 6, nv) for matrices.
     """
-    out = np.empty((model.nv,) + f.shape[2:])
-    out[:6] = fw.J[0][:, :6].T @ f[0]
-    for i in range(1, model.n_links):
-        out[5 + i] = fw.S[i] @ f[i]
+    if f.ndim == 2:
+        return _project(fw.J[0], fw.S, f[:, :, None])[:, 0]
+    return _project(fw.J[0], fw.S, f)
+
+
+@njit(cache=True)
+def _project(J0: np.ndarray, S: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """:func:`_generalized` on (n, 6, k) force matrices."""
+    n, nv = len(S), J0.shape[1]
+    out = np.empty((nv, f.shape[2]))
+    out[:6] = np.ascontiguousarray(J0[:, :6].T) @ f[0]
+    for i in range(1, n):
+        out[5 + i] = S[i] @ f[i]
     return out
 
 
@@ -143,22 +186,53 @@ def mass_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def _mass_matrix(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
-    IJ = np.einsum("kab,kbj->kaj", model.inertia, fw.J)
-    M = np.einsum("kai,kaj->ij", fw.J, IJ)
-    M[np.diag_indices_from(M)] += model.armature
+    return _kinetic_energy_matrix(model.inertia, fw.J, model.armature)
+
+
+@njit(cache=True)
+def _kinetic_energy_matrix(inertia: np.ndarray, J: np.ndarray, armature: np.ndarray):
+    """``Σ_i J_iᵀ I_i J_i + diag(armature)``."""
+    M = np.diag(armature)
+    for i in range(len(inertia)):
+        M += J[i].T @ (inertia[i] @ J[i])
     return M
+
+
+@dataclass(frozen=True)
+class AllTerms:
+    """What a control tick needs of the dynamics, from one forward pass.
+
+    Attributes:
+        M: (nv, nv) mass matrix, armature included (:func:`mass_matrix`).
+        C: (nv, nv) the MNE's velocity-product matrix, G: (nv,) gravity (:func:`mne`).
+        centroidal: ``(A_G, Ȧ_G v)`` of :func:`centroidal_map` if asked for, else None.
+    """
+
+    M: np.ndarray
+    C: np.ndarray
+    G: np.ndarray
+    centroidal: tuple[np.ndarray, np.ndarray] | None = None
+
+
+def compute_all_terms(
+    model: RobotModel, q: np.ndarray, v: np.ndarray, centroidal: bool = False
+) -> AllTerms:
+    """M, C, G (and the centroidal map) sharing one forward pass (Pinocchio's
+    ``computeAllTerms``)."""
+    q = model.check_q(q)
+    v = model.check_vector(v, "v", model.nv)
+    fw = _forward(model, q, v)
+    C, G = _mne(model, fw)
+    AG = _centroidal(model, fw, q, v) if centroidal else None
+    return AllTerms(_mass_matrix(model, fw), C, G, AG)
 
 
 def mass_and_mne(
     model: RobotModel, q: np.ndarray, v: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(M, C, G)`` of :func:`mass_matrix` and :func:`mne` from one forward pass (a
-    control tick needs all three)."""
-    q = model.check_q(q)
-    v = model.check_vector(v, "v", model.nv)
-    fw = _forward(model, q, v)
-    C, G = _mne(model, fw)
-    return _mass_matrix(model, fw), C, G
+    """``(M, C, G)`` of :func:`mass_matrix` and :func:`mne` from one forward pass."""
+    terms = compute_all_terms(model, q, v)
+    return terms.M, terms.C, terms.G
 
 
 def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -185,20 +259,28 @@ def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
 
 def _mne(model: RobotModel, fw: _ForwardPass) -> tuple[np.ndarray, np.ndarray]:
     """Table IV lines 10-26 on a forward pass with velocities."""
-    I = model.inertia
     # Line 10: M_1,i = (v_i ×* I_i J_i) + I_i J̇_i and f_g,i = I_i g_i (line 12 for the base).
-    M1 = np.empty_like(fw.J)
-    for i in range(model.n_links):
-        M1[i] = crf(fw.vel[i]) @ I[i] @ fw.J[i] + I[i] @ fw.Jdot[i]
+    M1 = _velocity_product_matrices(model.inertia, fw.J, fw.Jdot, fw.vel)
     # Lines 13-21: M_2,λ = M_1,λ + Σ ^λX_i^* M_2,i (f_g in _gravity).
     M2 = _backward(model, fw, M1)
     # Lines 23-26: C = [k_fb; C_r], G = [f_fb,g; G_r].
     return _generalized(model, fw, M2), _gravity(model, fw)
 
 
+@njit(cache=True)
+def _velocity_product_matrices(
+    inertia: np.ndarray, J: np.ndarray, Jdot: np.ndarray, vel: np.ndarray
+) -> np.ndarray:
+    """Table IV line 10 for every link: ``M_1,i = (v_i ×*) I_i J_i + I_i J̇_i``."""
+    M1 = np.empty_like(J)
+    for i in range(len(inertia)):
+        M1[i] = crf(vel[i]) @ inertia[i] @ J[i] + inertia[i] @ Jdot[i]
+    return M1
+
+
 def _gravity(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
     """G of Table IV: f_g,i = I_i g_i (line 10), summed to the base (line 21), projected."""
-    f_g = np.einsum("kab,kb->ka", model.inertia, fw.g)
+    f_g = (model.inertia @ fw.g[:, :, None])[:, :, 0]
     return _generalized(model, fw, _backward(model, fw, f_g))
 
 
@@ -342,16 +424,38 @@ def centroidal_map(
     """
     q = model.check_q(q)
     v = model.check_vector(v, "v", model.nv)
-    fw = _forward(model, q, v)
-    I = model.inertia
-    momentum = _backward(model, fw, np.einsum("kab,kbj->kaj", I, fw.J))[0]
-    rate = np.empty((model.n_links, 6))
-    for i in range(model.n_links):
-        Iv = I[i] @ fw.vel[i]
-        rate[i] = crf(fw.vel[i]) @ Iv + I[i] @ (fw.Jdot[i] @ v)
-    rate = _backward(model, fw, rate)[0]
+    return _centroidal(model, _forward(model, q, v), q, v)
+
+
+def _centroidal(
+    model: RobotModel, fw: _ForwardPass, q: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`centroidal_map` on a forward pass with velocities."""
+    return _centroidal_momentum(model.parent, model.inertia, fw.Xup, fw.J, fw.Jdot, fw.vel, q, v)
+
+
+@njit(cache=True)
+def _centroidal_momentum(
+    parent: np.ndarray,
+    inertia: np.ndarray,
+    Xup: np.ndarray,
+    J: np.ndarray,
+    Jdot: np.ndarray,
+    vel: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    n = len(parent)
+    link_momenta = np.empty_like(J)
+    rate = np.empty((n, 6, 1))
+    for i in range(n):
+        link_momenta[i] = inertia[i] @ J[i]
+        Iv = inertia[i] @ vel[i]
+        rate[i, :, 0] = crf(vel[i]) @ Iv + inertia[i] @ (Jdot[i] @ v)
+    momentum = _sum_to_base(parent, Xup, link_momenta)[0]
+    rate_0 = np.ascontiguousarray(_sum_to_base(parent, Xup, rate)[0, :, 0])
     # Composite inertia of the whole robot about the base origin, for the CoM.
-    Ic = _composite_inertias(model, fw)
+    Ic = _composite(parent, Xup, inertia)
     m = Ic[0][5, 5]
     mc = Ic[0][:3, 3:]  # m s(c), c the CoM in base coordinates
     c = np.array([mc[2, 1], mc[0, 2], mc[1, 0]]) / m
@@ -361,4 +465,4 @@ def centroidal_map(
     X[:3, 3:] = R0
     X[3:, :3] = R0
     X[3:, 3:] = -R0 @ skew(c)
-    return X @ momentum, X @ rate
+    return X @ momentum, X @ rate_0

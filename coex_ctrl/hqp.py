@@ -16,11 +16,14 @@ Two back-ends, chosen by name in :func:`solve`:
 
 * ``"daqp"``: DAQP's native hierarchy (one call, levels marked by break points, every
   level soft; Arnström, Bemporad and Axehill 2022).
-* ``"cascade:<solver>"``: one QP per level through ``qpsolvers`` (``daqp``, ``osqp``,
-  ``proxqp``). Level k is solved in the null space of the rows the higher levels fixed,
-  ``x = x* + Z z``: their equality rows and their violated inequality rows (the optimal
-  violations are unique, so those rows' values are fixed). Their other inequality rows
-  stay as constraints, relaxed by any violation below ``FIX_TOL``.
+* ``"cascade:<solver>"``: one QP per level, by DAQP (called directly) or by OSQP or
+  ProxQP through ``qpsolvers``. Level k is solved in the null space of the rows the
+  higher levels fixed, ``x = x* + Z z``: their equality rows and their violated
+  inequality rows (the optimal violations are unique, so those rows' values are fixed).
+  Their other inequality rows stay as constraints, relaxed by any violation below
+  ``FIX_TOL``. DAQP solves a level's QP in the basis of the level's singular vectors,
+  where the Hessian is diagonal and its zero block (the freedom the level leaves) gets
+  proximal iterations of its own.
 
 A failed solve never raises: the result carries ``status`` and the best ``x`` found
 (NaN if none).
@@ -44,6 +47,9 @@ FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the l
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
 PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
 PROX_ITERATIONS = 30
+PROX_TOL = 1e-12  # relative step at which the proximal iterations have converged
+PROX_FLOOR = 1e-7  # relative step below which a step that no longer halves is QP noise
+PROX_RHO_MIN = 1e-9  # smallest proximal weight (DAQP factors P + ρ I)
 ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the solution
 # Held rows get this much more room in the QP of a solver that is accurate only to about
 # its tolerance (OSQP, ProxQP): otherwise an active held row makes them report infeasible.
@@ -66,9 +72,12 @@ _TIGHT = {
         "eps_duality_gap_rel": 0.0,
         "max_iter": 10000,
     },
-    "daqp": {"primal_tol": 1e-9},
 }
-_RETRY = {"daqp": ({"primal_tol": 1e-7}, {"primal_tol": 1e-7, "eps_prox": 1e-6})}
+_DAQP_SETTINGS = (  # the tight solve, then its retries (see _qp)
+    {"primal_tol": 1e-9},
+    {"primal_tol": 1e-7},
+    {"primal_tol": 1e-7, "eps_prox": 1e-6},
+)
 
 
 @dataclass(frozen=True)
@@ -277,52 +286,72 @@ def _found(solution: qpsolvers.Solution) -> bool:
     return bool(solution.found) and solution.x is not None and bool(np.all(np.isfinite(solution.x)))
 
 
-def _least_squares(M: np.ndarray, r: np.ndarray, damping: float) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-norm ``argmin ‖M z - r‖² + λ² ‖z‖²`` (the minimiser the proximal iterations
-    reach when λ = 0) and an orthonormal basis of the null space of ``M``, from one SVD."""
+def _row_space(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``M = U1 diag(s) V1ᵀ`` over the singular values kept by RANK_TOL, and an
+    orthonormal basis ``N`` of the rest (M's numerical null space), from one SVD."""
     if M.shape[0] == 0:
-        return np.zeros(M.shape[1]), np.eye(M.shape[1])
+        return np.zeros((0, 0)), np.zeros(0), np.zeros((M.shape[1], 0)), np.eye(M.shape[1])
     U, sv, Vt = np.linalg.svd(M)
     rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
-    s = sv[:rank]
-    gain = s / (s**2 + damping**2)
-    return Vt[:rank].T @ (gain * (U[:, :rank].T @ r)), Vt[rank:].T
+    return U[:, :rank], sv[:rank], Vt[:rank].T, Vt[rank:].T
 
 
 def _proximal_qp(
-    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, r: int, solver: str
+    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, flat: slice, solver: str
 ) -> np.ndarray | None:
-    """The first ``r`` variables of a minimiser of a convex QP whose Hessian may be singular.
+    """A minimiser of a convex QP whose Hessian is zero on the variables ``flat`` only.
 
-    Proximal point iterations ``z+ = argmin ½ yᵀ P y + qᵀ y + ½ ρ ‖z - z_j‖²`` make every
-    QP strictly convex and converge to an exact minimiser (the one nearest the start
-    where the cost is flat), at a rate ρ / (σ² + ρ) per iteration on the cost's
-    directions; with unit rows σ² is of order one. DAQP needs this (it wants a positive
-    definite Hessian); OSQP and ProxQP take the singular QP as it is, in one solve.
+    Proximal point iterations on those variables, ``u+ = argmin ½ yᵀ P y + qᵀ y +
+    ½ ρ ‖u - u_j‖²``, make every QP strictly convex and converge to an exact minimiser
+    (the one nearest the start, u = 0, where the cost is flat) at a rate ρ / (κ + ρ) per
+    iteration, κ the curvature the constraints give the cost along u. DAQP needs this
+    (it wants a positive definite Hessian). Where the steps stop halving, ρ is divided
+    by 10 (down to PROX_RHO_MIN); a step that no longer halves below PROX_FLOOR is the
+    QPs' own round-off and ends the iterations. OSQP and ProxQP take the singular QP
+    as it is, in one solve.
     """
-    rho, iterations = (PROX_RHO, PROX_ITERATIONS) if solver == "daqp" else (0.0, 1)
-    P_rho = P.copy()
-    P_rho[np.arange(r), np.arange(r)] += rho
-    z = np.zeros(r)
-    for _ in range(iterations):
+    if solver != "daqp" or flat.start == flat.stop:
+        return _qp(P, q, G, h, solver)
+    index = np.arange(len(q))[flat]
+    rho, y, last = PROX_RHO, np.zeros(len(q)), np.inf
+    for _ in range(PROX_ITERATIONS):
+        P_rho = P.copy()
+        P_rho[index, index] += rho
         q_rho = q.copy()
-        q_rho[:r] -= rho * z
-        problem = qpsolvers.Problem(P_rho, q_rho, G if len(h) else None, h if len(h) else None)
-        solution = qpsolvers.solve_problem(problem, solver=solver, **_TIGHT[solver])
-        for retry in _RETRY.get(solver, ()):
-            if _found(solution):
-                break
+        q_rho[flat] -= rho * y[flat]
+        solution = _qp(P_rho, q_rho, G, h, solver)
+        if solution is None:
+            return None
+        step = float(np.linalg.norm(solution[flat] - y[flat]))
+        y = solution
+        size = 1.0 + float(np.linalg.norm(y[flat]))
+        if step <= PROX_TOL * size or (step > 0.5 * last and step <= PROX_FLOOR * size):
+            break  # converged, or down to the QPs' own accuracy
+        if step > 0.5 * last:
+            rho = max(0.1 * rho, PROX_RHO_MIN)  # slow: the flat directions' pull is weak
+        last = step
+    return y
+
+
+def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str):
+    """``argmin ½ yᵀ P y + qᵀ y`` subject to ``G y <= h`` (None if not found).
+
+    DAQP is called directly (the QPs are small and many: qpsolvers' conversions cost
+    as much as DAQP's own solve here); the other solvers through qpsolvers.
+    """
+    if solver == "daqp":
+        lower, sense = np.full(len(h), -INF), np.zeros(len(h), dtype=np.int32)
+        for settings in _DAQP_SETTINGS:
             # At a degenerate vertex (more active rows than free variables) the held rows'
             # accumulated round-off can exceed the tight tolerance: retry looser, then
             # with DAQP's own proximal iterations.
-            solution = qpsolvers.solve_problem(problem, solver=solver, **retry)
-        if not _found(solution):
-            return None
-        step = solution.x[:r] - z
-        z = solution.x[:r]
-        if np.linalg.norm(step) <= 1e-12 * (1.0 + np.linalg.norm(z)):
-            break
-    return z
+            x, _, exitflag, _ = daqp.solve(P, q, G, np.minimum(h, INF), lower, sense, **settings)
+            if exitflag in (1, 2) and np.all(np.isfinite(x)):
+                return np.asarray(x, dtype=float)
+        return None
+    problem = qpsolvers.Problem(P, q, G if len(h) else None, h if len(h) else None)
+    solution = qpsolvers.solve_problem(problem, solver=solver, **_TIGHT[solver])
+    return solution.x if _found(solution) else None
 
 
 def _solve_cascade(
@@ -346,30 +375,47 @@ def _solve_cascade(
             break
         AZ = A @ Z
         residual = b - A @ x
-        z, N = _least_squares(AZ, residual, dampings[k])
+        # The level's cost in the basis of AZ's SVD, z = V y = V1 y1 + N y0:
+        # ½‖AZ z - residual‖² + ½λ²‖z‖² = ½ Σ (s² + λ²) y1² - (s U1ᵀ residual)ᵀ y1 + ½λ²‖y0‖²,
+        # a diagonal Hessian, zero on AZ's null space when the level is not damped.
+        U1, s, V1, N = _row_space(AZ)
+        damping = dampings[k]
+        V = np.hstack((V1, N))
+        c = s * (U1.T @ residual)
+        z = V1 @ (c / (s**2 + damping**2))  # the minimum-norm (damped) least-squares step
         G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
         G_held, h_held = _one_sided(held[0] @ Z, held[0] @ x, held[1], held[2])
         feasible = np.all(G_own @ z <= h_own + HOLD_TOL) and np.all(G_held @ z <= h_held + HOLD_TOL)
         if not feasible and (m > 0 or np.any(AZ)):
             # The least-squares step breaks an inequality (by more than the holding
             # tolerance) and the level has something to choose: solve its QP.
-            P = np.zeros((r + m, r + m))
-            P[:r, :r] = AZ.T @ AZ + dampings[k] ** 2 * np.eye(r)
-            P[r:, r:] = np.eye(m)
-            q = np.concatenate((-AZ.T @ residual, np.zeros(m)))
+            if solver == "daqp":  # in y: the proximal iterations act on the flat y0 only
+                rank = len(s)
+                flat = slice(rank, r) if damping == 0 else slice(r, r)
+                hessian = np.concatenate((s**2 + damping**2, np.full(r - rank, damping**2)))
+                P = np.diag(np.concatenate((hessian, np.ones(m))))
+                q = np.concatenate((-c, np.zeros(r - rank + m)))
+            else:  # in z: OSQP and ProxQP take the singular Hessian as it is
+                V, flat = np.eye(r), slice(0, 0)
+                P = np.eye(r + m)
+                P[:r, :r] = AZ.T @ AZ + damping**2 * np.eye(r)
+                q = np.concatenate((-AZ.T @ residual, np.zeros(m)))
             slack = np.vstack((np.eye(m)[np.isfinite(upper)], np.eye(m)[np.isfinite(lower)]))
             G = np.vstack(
-                (np.hstack((G_own, -slack)), np.hstack((G_held, np.zeros((len(h_held), m)))))
+                (
+                    np.hstack((G_own @ V, -slack)),
+                    np.hstack((G_held @ V, np.zeros((len(h_held), m)))),
+                )
             )
             for margin in (_MARGIN[solver], *_HELD_RETRY):
                 # Room for a first-order solver's accuracy; then, at a degenerate vertex
                 # where the held rows' round-off makes the QP look infeasible, a little
                 # more (still far below FIX_TOL).
                 h = np.concatenate((h_own, h_held + margin))
-                z = _proximal_qp(P, q, G, h, r, solver)
-                if z is not None:
+                y = _proximal_qp(P, q, G, h, flat, solver)
+                if y is not None:
                     break
-            if z is None:
+            if y is None:
                 if k == 0:
                     return x, f"cascade:{solver} failed at level 0"
                 # This level's QP is reported infeasible although the levels above are
@@ -377,6 +423,7 @@ def _solve_cascade(
                 # above decided, and let the levels below use the same freedom.
                 skipped.append(k)
                 continue
+            z = V @ y[:r]
         x = x + Z @ z
         # Fix what this level decided: its equality rows and its violated rows (their
         # optimal violations are unique); keep its satisfied rows as inequalities.

@@ -10,11 +10,16 @@ where ``E`` is the 3 x 3 coordinate rotation from A to B (B's axes expressed in 
 transposed) and ``r`` is the position of B's origin in A coordinates. Force vectors
 transform with ``X^* = X^{-T}``; a force in B coordinates maps back to A with ``X^T``
 (Featherstone's ``^{λ(i)}X_i^* = ^iX_{λ(i)}^T``, seed Table III line 6).
+
+The operators the recursions call (``skew`` to ``crf``) are compiled by numba
+(``njit``), so that the compiled recursions of :mod:`coex_ctrl.kinematics` and
+:mod:`coex_ctrl.dynamics` can call them; from Python they are called as they read.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = [
     "cross",
@@ -30,6 +35,7 @@ __all__ = [
 ]
 
 
+@njit(cache=True)
 def skew(r: np.ndarray) -> np.ndarray:
     """The 3 x 3 matrix ``s(r)`` with ``s(r) @ x == np.cross(r, x)`` (the seed's ``s(·)``)."""
     return np.array(
@@ -41,6 +47,7 @@ def skew(r: np.ndarray) -> np.ndarray:
     )
 
 
+@njit(cache=True)
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a × b`` of two 3-vectors (``np.cross`` costs several times more on 3-vectors)."""
     return np.array(
@@ -48,6 +55,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+@njit(cache=True)
 def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix of a right-hand rotation by ``angle`` (rad) about the unit ``axis``.
 
@@ -84,6 +92,7 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
     return angle / (2.0 * np.sin(angle)) * w
 
 
+@njit(cache=True)
 def quat_to_rot(quat: np.ndarray) -> np.ndarray:
     """Rotation matrix (world <- body) of a unit quaternion in MuJoCo's order ``w x y z``."""
     w, x, y, z = quat
@@ -96,6 +105,7 @@ def quat_to_rot(quat: np.ndarray) -> np.ndarray:
     )
 
 
+@njit(cache=True)
 def plucker(E: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Motion transform ``X = rot(E) xlt(r)`` from frame A to frame B (6 x 6).
 
@@ -120,6 +130,7 @@ def plucker_inverse(X: np.ndarray) -> np.ndarray:
     return Xi
 
 
+@njit(cache=True)
 def crm(v: np.ndarray) -> np.ndarray:
     """Motion cross product matrix: ``crm(v) @ m == v × m`` for spatial motion vectors."""
     w, u = v[:3], v[3:]
@@ -130,6 +141,7 @@ def crm(v: np.ndarray) -> np.ndarray:
     return X
 
 
+@njit(cache=True)
 def crf(v: np.ndarray) -> np.ndarray:
     """Force cross product matrix: ``crf(v) @ f == v ×* f`` (equals ``-crm(v).T``)."""
     return -crm(v).T

@@ -255,9 +255,9 @@ class WholeBodyQP:
         model = self.model
         if kin is None:
             kin = kinematics.compute(model, q, v, list(self.frames))
-        M, C, G = dynamics.mass_and_mne(model, q, v)
-        h = C @ v + G
-        centroidal = dynamics.centroidal_map(model, q, v) if self.with_centroidal else None
+        terms = dynamics.compute_all_terms(model, q, v, self.with_centroidal)
+        M, centroidal = terms.M, terms.centroidal
+        h = terms.C @ v + terms.G
         t1 = time.perf_counter()
         active = [name for name, c in self.contacts.items() if c.weight > 0.0]
         level0, Jc = self.physics_level(M, h, kin, q, v, active)

@@ -303,6 +303,21 @@ def test_mass_and_mne_equals_the_separate_calls(case: Case) -> None:
     worst.check()
 
 
+def test_all_terms_equal_the_separate_calls(case: Case) -> None:
+    """dynamics.compute_all_terms shares one forward pass: its M, C, G and centroidal map
+    are those of mass_matrix, mne and centroidal_map."""
+    worst = Worst("compute_all_terms vs separate", 1e-14)
+    for i, (q, v, _) in enumerate(case.states[:50]):
+        terms = dynamics.compute_all_terms(case.ours, q, v, centroidal=True)
+        C_ref, G_ref = dynamics.mne(case.ours, q, v)
+        pairs = [(terms.M, dynamics.mass_matrix(case.ours, q)), (terms.C, C_ref), (terms.G, G_ref)]
+        pairs += zip(terms.centroidal, dynamics.centroidal_map(case.ours, q, v), strict=True)
+        for ours, ref in pairs:
+            worst.add(ours, ref, case.label(i))
+    worst.check()
+    assert dynamics.compute_all_terms(case.ours, q, v).centroidal is None
+
+
 def test_floating_base_inverse_dynamics_leaves_the_base_free(
     case: Case, rng: np.random.Generator
 ) -> None:
