@@ -166,7 +166,7 @@ def test_paper_run_writes_its_metrics(tmp_path) -> None:
 # Measured by benchmarks/paper_runs.py and this test (the same scenario, so the same first
 # 8 s): the pushed walks that do not pass yet. strict: a walk that starts to pass shows up.
 NOT_YET: dict[tuple[str, int], str] = {
-    ("bac", 12): "falls 4.44 s into the pushed walk (README, walking)",
+    ("bac", 12): "falls 5.07 s into the pushed walk (README, walking)",
     ("cmc", 12): "falls 7.88 s into the pushed walk (README, walking)",
 }
 
@@ -199,3 +199,29 @@ def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path, re
     planned = trace.zmp_ref[window, 0].mean() - trace.zmp_ref[0, 0]
     assert planned > 0.5
     assert abs(progress - planned) <= 0.1 * planned, (progress, planned)
+
+
+@pytest.mark.parametrize("wearer", [2, 12], ids=["light", "heavy"])
+@pytest.mark.parametrize("controller", ["zif", "bac", "cmc"])
+def test_quiet_stance_keeps_the_zmp_off_the_sole_edges(controller: str, wearer: int) -> None:
+    """The first 1.5 s of scenarios/paper_push.toml (quiet double stance, the nominal
+    wearer's model on a lighter and a heavier wearer): after 0.3 s the measured ZMP stays
+    within 3 cm of its reference in x, far from the heel and toe edges (12.5 cm). BAC
+    held it on an edge while its admittance rate fed the CoM velocity reference."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from sim.experiment import build_controller, controller_model, make_world, run_config
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parent.parent / "scenarios/paper_push.toml")
+    scenario = scenario.replace(
+        wearer=wearer, duration=1.5, controller=replace(scenario.controller, name=controller)
+    )
+    world = make_world(scenario)
+    controller_ = build_controller(scenario, controller_model(scenario, world.wearer))
+    trace = run(world, controller_, run_config(scenario)).trace
+    settled = trace.t >= 0.3
+    error = trace.zmp[settled, 0] - trace.zmp_ref[settled, 0]
+    assert np.all(np.isfinite(error))
+    assert np.max(np.abs(error)) < 0.03, f"ZMP x error up to {np.max(np.abs(error)):.3f} m"

@@ -10,7 +10,12 @@ divergent component of motion (DCM) ``ξ = c + ċ / ω``:
 2. CoM admittance: the measured ZMP ``p`` is driven to ``p_d`` by moving the CoM
    reference, ``δ̇ = A (p - p_d) - δ / T_l``, ``c_ref' = c_ref + δ``: a ZMP behind the
    desired one slows the CoM reference, which moves the ZMP forward (``p = c - c̈ / ω²``).
-   The leak ``T_l`` returns ``δ`` to zero once the errors are gone;
+   The leak ``T_l`` returns ``δ`` to zero once the errors are gone. Only the position
+   reference moves: with ``δ̇`` in the velocity reference too, the CoM task's ``K_d``
+   turned the measured ZMP error straight into CoM acceleration, a loop of gain
+   ``K_d A / ω²`` (about 5.7) closed within one tick (the ZMP answers the acceleration at
+   once), which held the ZMP on a sole edge in quiet stance (the heel for wearer 2, the
+   toes for wearer 12);
 3. force distribution (the "foot force difference" of Kajita 2010): in double support the
    weight share of each sole follows where ``p_d`` lies between them, as the reference of
    the stack's force level (the internal forces the higher levels leave free).
@@ -72,7 +77,7 @@ class AdmittanceFeedback:
             error[1] = 0.0  # sideways, the force split acts in double support (docstring)
         rate = self.admittance * error - self.delta / self.leak_time
         self.delta = np.clip(self.delta + s.dt * rate, -self.max_shift, self.max_shift)
-        level = com_task(self.task, s, self.delta, rate, np.zeros(2))
+        level = com_task(self.task, s, self.delta, np.zeros(2), np.zeros(2))  # 2. above
         share = None
         if not s.single_support:
             left, right = s.soles
