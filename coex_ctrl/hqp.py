@@ -380,7 +380,6 @@ def _solve_cascade(
         # a diagonal Hessian, zero on AZ's null space when the level is not damped.
         U1, s, V1, N = _row_space(AZ)
         damping = dampings[k]
-        V = np.hstack((V1, N))
         c = s * (U1.T @ residual)
         z = V1 @ (c / (s**2 + damping**2))  # the minimum-norm (damped) least-squares step
         G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
@@ -390,7 +389,7 @@ def _solve_cascade(
             # The least-squares step breaks an inequality (by more than the holding
             # tolerance) and the level has something to choose: solve its QP.
             if solver == "daqp":  # in y: the proximal iterations act on the flat y0 only
-                rank = len(s)
+                V, rank = np.hstack((V1, N)), len(s)
                 flat = slice(rank, r) if damping == 0 else slice(r, r)
                 hessian = np.concatenate((s**2 + damping**2, np.full(r - rank, damping**2)))
                 P = np.diag(np.concatenate((hessian, np.ones(m))))

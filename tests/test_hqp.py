@@ -68,7 +68,7 @@ KNOWN = {
     ("test_wbc_sized_hierarchies", "cascade:osqp"): _FIRST_ORDER,
     ("test_wbc_sized_hierarchies", "cascade:proxqp"): _FIRST_ORDER,
     ("test_wbc_sized_hierarchies", "cascade:daqp"): (
-        "DAQP reports 2 of the 8 WBC-sized instances infeasible at a degenerate vertex "
+        "DAQP reports 1 of the 8 WBC-sized instances infeasible at a degenerate vertex "
         "(an unloaded sole: more active rows than free variables) even after the looser "
         "and proximal retries; the residuals it returns match the reference"
     ),
