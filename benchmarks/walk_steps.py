@@ -1,7 +1,8 @@
 """First steps of the walking controller: falls, QP failures, landing errors, lateral sway.
 
 Runs each given wearer for the given time on a straight walk (by default ten steps of
-0.08 m, period 0.6 s, first swing left) with each feedback law, the controller's model
+0.08 m, period 0.6 s, first swing left, from the walking scenarios' stance with the knees
+bent by 0.4 rad) with each feedback law, the controller's model
 either the wearer's own or the nominal wearer's, optionally pushed by the paper's four
 pushes and with ``WalkingConfig`` fields overridden, in a process pool (all cores), and
 prints one table row per run (with the median HQP solve time in double and in single
@@ -9,7 +10,7 @@ support, from the diagnostics) and the count of runs without a fall.
 
 Usage: python benchmarks/walk_steps.py [--wearers 2 12] [--duration 4.6] [--model own|nominal]
        [--feedbacks zif bac cmc] [--step-length 0.08] [--steps 10] [--pushes]
-       [--set clearance=0.04 ...]
+       [--knee 0.4] [--set clearance=0.04 ...]
 """
 
 from __future__ import annotations
@@ -36,16 +37,17 @@ def walk(
     feedback: str,
     gait: GaitParameters,
     pushes: bool,
+    knee: float,
     overrides: dict[str, float],
 ) -> tuple[str, bool]:
     """One run; its table row and whether it fell."""
     wearer = study_wearer(wearer_id)
     world = build_world(wearer, WorldConfig())
-    world.reset(standing_pose(world.robot))
+    world.reset(standing_pose(world.robot, knee))
     modelled = wearer if own_model else nominal_wearer()
     model = RobotModel.from_mujoco(coupled_spec(modelled, exo_height=wearer.height).compile())
     config = WalkingConfig(gait=gait, feedback=feedback, **overrides)
-    ctrl = WalkingController(model, standing_pose(model)[7:], config)
+    ctrl = WalkingController(model, standing_pose(model, knee)[7:], config)
     result = run(world, ctrl, RunConfig(duration=duration), PAPER_PUSHES if pushes else [])
     trace, outcome = result.trace, result.outcome
     w, x, y, z = trace.q[:, 3:7].T
@@ -90,6 +92,7 @@ def main() -> None:
     parser.add_argument("--step-length", type=float, default=0.08, help="m")
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--pushes", action="store_true", help="the paper's four pushes")
+    parser.add_argument("--knee", type=float, default=0.4, help="stance knee flexion, rad")
     parser.add_argument("--set", type=_override, nargs="*", default=[], metavar="NAME=VALUE")
     args = parser.parse_args()
     gait = GaitParameters(step_length=args.step_length, n_steps=args.steps, first_swing="left")
@@ -106,11 +109,15 @@ def main() -> None:
                 [fb for _, fb in jobs],
                 [gait] * n,
                 [args.pushes] * n,
+                [args.knee] * n,
                 [overrides] * n,
             )
         )
         pushed = ", the paper's pushes" if args.pushes else ""
-        print(f"{args.duration} s, {args.steps} steps of {args.step_length} m{pushed} {overrides}")
+        print(
+            f"{args.duration} s, {args.steps} steps of {args.step_length} m{pushed}, "
+            f"knee {args.knee} rad {overrides}"
+        )
         print(
             "| wearer | model | feedback | fall | QP failures | landing errors | CoM y "
             "| pelvis roll | solve ms, double / single support (median) |"

@@ -13,7 +13,8 @@ awaited):
    ``max_delay`` (late touchdown: the plan waits). A stance sole that its sensor sees off
    the ground for ``sensor_ticks`` ticks (a touchdown that rolled the robot onto the new
    foot) is released too, brought back down with its roll levelled, and taken back when
-   it touches again.
+   it touches again; it keeps its horizontal place meanwhile (left free, the sole of a
+   rolled robot slid inwards under it by 0.25 m and the robot fell onto that side).
 2. **References**: the ZMP reference of the footstep plan (:mod:`coex_ctrl.gait.zmp`),
    its single-support ZMP ``zmp_inset`` inside the sole centre lines, and the CoM of the
    Kajita 2003 preview servo stepped online from it (:mod:`coex_ctrl.gait.preview`), both
@@ -26,14 +27,14 @@ awaited):
 
    1. feet: the swing sole's x, y, z and pitch (its yaw is the stance foot's: no hip
       yaw), a released sole's motion damped out, a lost one brought down;
-   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC), x, y and z: in single support
-      pelvis roll about the stance hip A/A moves the CoM sideways, in double support the
-      roll the soles' spacing slack allows;
+   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC), x, y and z, and the torso's
+      pitch upright: in single support pelvis roll about the stance hip A/A moves the CoM
+      sideways, in double support the roll the soles' spacing slack allows;
    3. sole roll, level, of the swing sole and of a lost one: above the CoM (or with the
       swing y below it) it left the CoM's lateral acceleration out of reach (measured on
       the QP of a walking tick: any frontal-plane row of the swing leg at the feet level
       takes the freedom the lateral CoM needs);
-   4. torso: pelvis roll and pitch upright (damped), below the CoM so the roll gives;
+   4. torso roll upright (damped), below the CoM so that it gives;
    5. posture (and CMC's angular momentum damping just above it); 6. contact forces.
 
 **Lateral balance.** The legs are rigid in the frontal plane and the feet land on the
@@ -49,6 +50,22 @@ control) every touchdown came with a sideways velocity that the next steps ratch
 ``zmp_inset`` = 0.026 m (ZMP lines at ±0.062 m) was the best of the insets tried
 (README, walking): the CoM sways towards each stance sole's inner edge, 18 mm from the
 centre line, where the CoP can start to hold it, with the pelvis roll within about ±10°.
+
+**Sagittal balance.** The CoM's x acceleration comes from the CoP, within the sole, and
+from the angular momentum of the heavy upper body (the hip strategy). With the torso's
+pitch on a level of its own below the CoM, the stack took from the pitch whatever the CoP
+could not give, without bound: the pelvis pitched by 20 to 30° within the first steps of
+the paper's free walk and every such walk fell. In the CoM level the least squares of the
+level's normalised rows trades the two. The CoM gains (``kp_com`` 100 1/s², ``kd_com``
+20 1/s) are those of the balance controller: at 200 1/s² a 1 cm CoM error alone asked for
+2 m/s², a CoP 0.2 m outside the CoM, and the ZMP beat from heel to toe.
+
+**Bent knees.** The walking scenarios start from a stance with the knees bent by 0.4 rad
+(``[stance] knee``): the pelvis roll of the sway raises one hip by ``h sin φ`` (15 mm at
+10°) and a step of 0.193 m needs both legs longer in double support, and from the
+0.1 rad stance a leg has only 1.1 mm of length to give before the knee is straight. At a
+straight knee the stance leg lost a direction and the stack pitched the pelvis by 20° in
+the double support before the first step (README, walking).
 
 Frames: world (z up, x forward); the plan walks along +x from the initial feet.
 """
@@ -120,8 +137,8 @@ class WalkingConfig:
     clearance: float = 0.025
     kp_swing: float = 400.0
     kd_swing: float = 40.0
-    kp_com: float = 200.0
-    kd_com: float = 28.0
+    kp_com: float = 100.0
+    kd_com: float = 20.0
     kp_torso: float = 100.0
     kd_torso: float = 20.0
     kp_posture: float = 25.0
@@ -198,11 +215,18 @@ class WalkingController:
         self.release = {
             f: FramePoseTask(f, kp_position=0.0, kp_orientation=0.0) for f in SOLE.values()
         }
+        # The torso upright: its pitch in the CoM level, its roll below (module docstring).
+        self.torso_pitch = FramePoseTask(
+            "torso",
+            kp_orientation=cfg.kp_torso,
+            kd_orientation=cfg.kd_torso,
+            mask=(False, False, False, False, True, False),
+        )
         self.torso = FramePoseTask(
             "torso",
             kp_orientation=cfg.kp_torso,
             kd_orientation=cfg.kd_torso,
-            mask=(False, False, False, True, True, False),
+            mask=(False, False, False, True, False, False),
         )
         self.posture = PostureTask(np.asarray(q_posture, float), cfg.kp_posture, cfg.kd_posture)
         self.forces = ForceRegularizationTask()
@@ -236,6 +260,7 @@ class WalkingController:
         c, s = np.cos(yaw), np.sin(yaw)
         self.heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.torso.rotation = self.heading
+        self.torso_pitch.rotation = self.heading
         self.swing.rotation = self.heading
         for task in self.sole_roll.values():
             task.rotation = self.heading
@@ -366,9 +391,9 @@ class WalkingController:
         for f, c in self.contacts.items():
             if c.target == 0.0 and f != swinging:
                 task = self.release[f]
-                if c.weight == 0.0:  # lost by its sensor: brought back down, level
+                if c.weight == 0.0:  # lost by its sensor: brought straight down, level
                     task.velocity = np.array([0.0, 0.0, -cfg.descent_speed, 0.0, 0.0, 0.0])
-                    task.mask = (False, False, True, False, True, False)
+                    task.mask = (True, True, True, False, True, False)
                     rolls.append(self.sole_roll[f])
                 else:  # still loaded: its motion damped out
                     task.velocity = np.zeros(6)
@@ -407,10 +432,12 @@ class WalkingController:
             soles=np.array([kin.pos["l_sole"][:2], kin.pos["r_sole"][:2]]),
         )
         centroidal = self.feedback.update(signals)
-        levels += centroidal.levels
+        com_level, *below_com = centroidal.levels
+        levels.append(replace(com_level, tasks=[*com_level.tasks, self.torso_pitch]))
+        levels += below_com
         if rolls:
             levels.append(TaskLevel("sole_roll", rolls))
-        levels.append(TaskLevel("torso", [self.torso], damping=cfg.torso_damping))
+        levels.append(TaskLevel("torso_roll", [self.torso], damping=cfg.torso_damping))
         levels += centroidal.lower_levels
         levels.append(TaskLevel("posture", [self.posture]))
         levels.append(TaskLevel("forces", [self.forces]))

@@ -1,7 +1,7 @@
 """The walking controller: phase machine, swing, lateral sway, on the closed loop.
 
-The walk is not yet robust to the nominal wearer's model (see the README's walking
-status); these tests pin down what already holds with the simulated wearer's own model.
+The first steps with the simulated wearer's own model, the paper's pushed walk for 8 s
+with the nominal wearer's model on a light and a heavy wearer, quiet stance.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from sim.subjects import coupled_spec, study_wearer
 from sim.world import WorldConfig, build_world, standing_pose
 
 GAIT = GaitParameters(step_length=0.08, n_steps=10, first_swing="left")
+KNEE = 0.4  # rad, the walking scenarios' [stance] knee
 PUSH = Push("pelvis", (40.0, 0.0, 0.0), 3.5, 0.05, 0.01)  # 2 N s forward, in left support
 
 
@@ -29,10 +30,10 @@ def first_steps() -> tuple[WalkingController, object, object]:
     own model; returns the controller, the run and the world."""
     wearer = study_wearer(2)
     world = build_world(wearer, WorldConfig())
-    world.reset(standing_pose(world.robot))
+    world.reset(standing_pose(world.robot, KNEE))
     model = RobotModel.from_mujoco(coupled_spec(wearer).compile())
     controller = WalkingController(
-        model, standing_pose(model)[7:], WalkingConfig(gait=GAIT, feedback="zif")
+        model, standing_pose(model, KNEE)[7:], WalkingConfig(gait=GAIT, feedback="zif")
     )
     result = run(world, controller, RunConfig(duration=4.6), [PUSH])
     return controller, result, world
@@ -163,17 +164,9 @@ def test_paper_run_writes_its_metrics(tmp_path) -> None:
     assert row["inside"] == metrics["zmp_inside_fraction"]
 
 
-# Measured by benchmarks/paper_runs.py and this test (the same scenario, so the same first
-# 8 s): the pushed walks that do not pass yet. strict: a walk that starts to pass shows up.
-NOT_YET: dict[tuple[str, int], str] = {
-    ("bac", 12): "falls 5.07 s into the pushed walk (README, walking)",
-    ("cmc", 12): "falls 7.88 s into the pushed walk (README, walking)",
-}
-
-
 @pytest.mark.parametrize("wearer", [2, 12], ids=["light", "heavy"])
 @pytest.mark.parametrize("controller", ["zif", "bac", "cmc"])
-def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path, request) -> None:
+def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path) -> None:
     """scenarios/paper_push.toml for 8 s (the pushes at 5.61 s, +x, and 7.41 s, -y), the
     controller's model the nominal wearer's: no fall, and the CoM's forward progress over
     the last step period within 10 % of the plan's (the ZMP reference over the same
@@ -184,9 +177,6 @@ def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path, re
     from sim.experiment import run_scenario
     from sim.scenario import load_scenario
 
-    reason = NOT_YET.get((controller, wearer))
-    if reason:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
     scenario = load_scenario(Path(__file__).resolve().parent.parent / "scenarios/paper_push.toml")
     scenario = scenario.replace(
         wearer=wearer, duration=8.0, controller=replace(scenario.controller, name=controller)
