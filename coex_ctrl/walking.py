@@ -55,17 +55,17 @@ centre line, where the CoP can start to hold it, with the pelvis roll within abo
 from the angular momentum of the heavy upper body (the hip strategy). With the torso's
 pitch on a level of its own below the CoM, the stack took from the pitch whatever the CoP
 could not give, without bound: the pelvis pitched by 20 to 30° within the first steps of
-the paper's free walk and every such walk fell. In the CoM level the least squares of the
-level's normalised rows trades the two. The CoM gains (``kp_com`` 100 1/s², ``kd_com``
-20 1/s) are those of the balance controller: at 200 1/s² a 1 cm CoM error alone asked for
-2 m/s², a CoP 0.2 m outside the CoM, and the ZMP beat from heel to toe.
+the paper's free walk, and none of the 36 free walks lasted 20 s. In the CoM level the
+least squares of the level's normalised rows trades the two (README, walking: 0 of 12
+free walks stand with the pitch below, 5 of 12 with it in the CoM level, the rest equal).
 
 **Bent knees.** The walking scenarios start from a stance with the knees bent by 0.4 rad
 (``[stance] knee``): the pelvis roll of the sway raises one hip by ``h sin φ`` (15 mm at
 10°) and a step of 0.193 m needs both legs longer in double support, and from the
 0.1 rad stance a leg has only 1.1 mm of length to give before the knee is straight. At a
-straight knee the stance leg lost a direction and the stack pitched the pelvis by 20° in
-the double support before the first step (README, walking).
+straight knee the leg loses a direction: with the torso's pitch still below the CoM, the
+stack pitched the pelvis by 20° in the double support before the first step (README,
+walking).
 
 Frames: world (z up, x forward); the plan walks along +x from the initial feet.
 """
