@@ -111,6 +111,12 @@ class WalkingConfig:
         clearance: swing-foot height at mid-swing, m (in 10 s of the pushed paper walk,
             four wearers x ZIF and CMC, 2 of 8 walks stood with 0.04 m, 6 of 8 with
             0.025 m).
+        swing_horizontal_end: fraction of the swing by which the foot's horizontal travel
+            is done (:func:`coex_ctrl.gait.swing_trajectory`). With the whole swing (1) the
+            sole lands early, at about 82 % of the swing, 5 % short of its footprint (12.5 mm
+            on every step of the pushed paper walk, CMC, wearer 7); with 0.85 the same walk
+            lands within 1.2 mm, but the horizontal acceleration is 1.4 times higher where
+            the hip motors already saturate (README, walking).
         kp_swing, kd_swing: swing-foot position and orientation task.
         kp_com, kd_com: CoM task (or the CMC's linear momentum PD, per unit mass).
         kp_torso, kd_torso: torso orientation task.
@@ -135,6 +141,7 @@ class WalkingConfig:
     gait: GaitParameters = field(default_factory=GaitParameters)
     feedback: str = "zif"
     clearance: float = 0.025
+    swing_horizontal_end: float = 1.0
     kp_swing: float = 400.0
     kd_swing: float = 40.0
     kp_com: float = 100.0
@@ -311,7 +318,9 @@ class WalkingController:
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
                 p1 = np.array([*step.position, self.ground - cfg.touchdown_depth])
-                self.swing_path = swing_trajectory(p0, p1, t_lift, step.t_touchdown, cfg.clearance)
+                self.swing_path = swing_trajectory(
+                    p0, p1, t_lift, step.t_touchdown, cfg.clearance, cfg.swing_horizontal_end
+                )
                 self.swing.frame = SOLE[step.side]
         elif self.swinging is not None:
             step = steps[self.step_index]

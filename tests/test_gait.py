@@ -152,6 +152,31 @@ def test_swing_trajectory():
     assert step_up(0.5)[0][2] == pytest.approx(0.05)
 
 
+def test_swing_travels_first_and_descends_onto_the_footprint():
+    """horizontal_end 0.8: the horizontal travel is done, at rest, by 80 % of the swing;
+    the height is the same path as with the whole swing; derivatives match finite
+    differences on both sides of the switch; the peak horizontal acceleration is
+    1 / 0.8² times the whole swing's."""
+    p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
+    early = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025, horizontal_end=0.8)
+    whole = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025)
+    t_end = 1.0 + 0.8 * 0.33
+    for t in np.linspace(t_end, 1.33, 9):
+        pos, vel, acc = early(t)
+        assert np.allclose(pos[:2], p1[:2]) and np.allclose(vel[:2], 0.0, atol=1e-9)
+        assert np.allclose(acc[:2], 0.0, atol=1e-9)
+    times = np.linspace(1.001, 1.329, 83)
+    for t in times:
+        assert early(t)[0][2] == pytest.approx(whole(t)[0][2])
+    h = 1e-6
+    for t in (*np.linspace(1.01, 1.32, 7), t_end - 1e-3, t_end + 1e-3):
+        pos, vel, acc = early(t)
+        assert np.allclose((early(t + h)[0] - early(t - h)[0]) / (2 * h), vel, atol=1e-5)
+        assert np.allclose((early(t + h)[1] - early(t - h)[1]) / (2 * h), acc, atol=1e-3)
+    peak = [max(abs(f(t)[2][0]) for t in times) for f in (early, whole)]
+    assert peak[0] / peak[1] == pytest.approx(1 / 0.8**2, rel=0.02)
+
+
 @pytest.mark.parametrize(
     ("field", "value"),
     [
@@ -183,6 +208,8 @@ def test_other_validation_errors():
         swing_trajectory(np.zeros(3), np.ones(3), 1.0, 1.0)
     with pytest.raises(ValueError, match="clearance"):
         swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, clearance=-0.01)
+    with pytest.raises(ValueError, match=r"horizontal_end must be in \(0, 1\], got 0.0"):
+        swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, horizontal_end=0.0)
     with pytest.raises(ValueError, match="p1"):
         swing_trajectory(np.zeros(3), np.ones(2), 0.0, 1.0)
 
