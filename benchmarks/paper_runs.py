@@ -5,7 +5,8 @@ controller's model is the nominal wearer) for one study wearer and one controlle
 headless in a process pool (all cores by default); each run's metrics JSON goes to
 ``--out``. Prints one row per run (fall or not, QP failures and skipped levels, the paper's
 three scores, the share of samples with the ZMP inside the support polygon, the largest
-landing error) and a summary per controller and walk.
+landing error, the CoM's forward travel against the plan's before any step adjustment)
+and a summary per controller and walk.
 
 Usage: python benchmarks/paper_runs.py [--wearers 1 2 ...] [--controllers zif bac cmc]
        [--walks free push] [--duration 20] [--workers N] [--out out/paper_runs]
@@ -43,6 +44,8 @@ def one_run(walk: str, wearer: int, controller: str, duration: float, out: str) 
     d = metrics["diagnostics"]
     counts = d.get("qp_status_counts", {})
     landing = d.get("landing_error", {}).get("max")
+    trace = result.trace
+    offset = trace.diagnostics["plan_offset"][-1] if "plan_offset" in trace.diagnostics else 0.0
     return {
         "walk": walk,
         "wearer": wearer,
@@ -54,6 +57,9 @@ def one_run(walk: str, wearer: int, controller: str, duration: float, out: str) 
         "scores": metrics["scores"],
         "inside": metrics["zmp_inside_fraction"],
         "landing": landing,
+        # the CoM's forward travel, and the plan's before the step adjustments moved it
+        "distance": float(trace.com[-1, 0] - trace.com[0, 0]),
+        "planned": float(trace.zmp_ref[-1, 0] - trace.zmp_ref[0, 0] - offset),
         "wall": result.wall_time,
     }
 
@@ -85,9 +91,10 @@ def main() -> None:
     rows.sort(key=lambda r: (r["walk"], r["controller"], r["wearer"]))
     print(
         "| walk | controller | wearer | fall | QP failed / skipped ticks | x_ZMP p2p m "
-        "| y_ZMP p2p m | pitch rate p2p rad/s | ZMP inside | max landing error m |"
+        "| y_ZMP p2p m | pitch rate p2p rad/s | ZMP inside | max landing error m "
+        "| CoM travel / plan m |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         s = r["scores"]
         fall = f"at {r['fell']:.2f} s" if r["fell"] is not None else "no"
@@ -95,7 +102,8 @@ def main() -> None:
             f"| {r['walk']} | {r['controller']} | {r['wearer']} | {fall} | "
             f"{r['qp_failed']} / {r['qp_skipped']} | {_fmt(s['zmp_x_p2p'], '.4f')} | "
             f"{_fmt(s['zmp_y_p2p'], '.4f')} | {_fmt(s['pitch_rate_p2p'], '.3f')} | "
-            f"{_fmt(r['inside'], '.3f')} | {_fmt(r['landing'], '.4f')} |"
+            f"{_fmt(r['inside'], '.3f')} | {_fmt(r['landing'], '.4f')} | "
+            f"{r['distance']:.2f} / {r['planned']:.2f} |"
         )
     print("\n| walk | controller | runs without a fall | mean fall time s |")
     print("|---|---|---|---|")

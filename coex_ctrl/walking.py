@@ -15,6 +15,8 @@ awaited):
    foot) is released too, brought back down with its roll levelled, and taken back when
    it touches again; it keeps its horizontal place meanwhile (left free, the sole of a
    rolled robot slid inwards under it by 0.25 m and the robot fell onto that side).
+   With ``step_adjustment_limit`` > 0, at each liftoff the footprint about to be taken,
+   and the plan after it, move along x by the sagittal DCM error (``_adjust_footsteps``).
 2. **References**: the ZMP reference of the footstep plan (:mod:`coex_ctrl.gait.zmp`),
    its single-support ZMP ``zmp_inset`` inside the sole centre lines, and the CoM of the
    Kajita 2003 preview servo stepped online from it (:mod:`coex_ctrl.gait.preview`), both
@@ -86,6 +88,7 @@ from coex_ctrl.gait import (
     GaitParameters,
     PreviewController,
     plan_footsteps,
+    shift_steps,
     swing_trajectory,
     zmp_reference,
 )
@@ -117,6 +120,10 @@ class WalkingConfig:
             on every step of the pushed paper walk, CMC, wearer 7); with 0.85 the same walk
             lands within 1.2 mm, but the horizontal acceleration is 1.4 times higher where
             the hip motors already saturate (README, walking).
+        swing_ramp: None for the quintic horizontal swing path, or the ramp fraction of a
+            trapezoidal acceleration (:func:`coex_ctrl.gait.trapezoidal_acceleration`;
+            0.05: a peak acceleration 23 % lower; 23 of the 36 free paper walks stand
+            with it, 25 with the quintic: README, walking).
         kp_swing, kd_swing: swing-foot position and orientation task.
         kp_com, kd_com: CoM task (or the CMC's linear momentum PD, per unit mass).
         kp_torso, kd_torso: torso orientation task.
@@ -128,6 +135,10 @@ class WalkingConfig:
         descent_speed: how fast a late swing foot keeps descending, m/s.
         touchdown_depth: the swing path ends this far below the ground, m, so that the
             sole lands (and its sensor reports contact) by the planned time.
+        step_adjustment_limit: largest move of the footprints along x by one DCM step
+            adjustment, m (0: the plan's footprints; see ``_adjust_footsteps``). With
+            0.08, 67 of the paper's 72 walks stand (61 without), on steps shortened by
+            a phase-locked DCM lag: README, walking.
         sensor_ticks: consecutive ticks a foot sensor must contradict a stance contact
             before it is released (or taken back).
         sole_damping: velocity damping of the stance-sole rows, 1/s (see WholeBodyQP).
@@ -142,6 +153,7 @@ class WalkingConfig:
     feedback: str = "zif"
     clearance: float = 0.025
     swing_horizontal_end: float = 1.0
+    swing_ramp: float | None = None
     kp_swing: float = 400.0
     kd_swing: float = 40.0
     kp_com: float = 100.0
@@ -155,6 +167,7 @@ class WalkingConfig:
     zmp_inset: float = 0.026
     descent_speed: float = 0.2
     touchdown_depth: float = 0.005
+    step_adjustment_limit: float = 0.0
     sensor_ticks: int = 2
     sole_damping: float = 20.0
     max_delay: float = 0.15
@@ -246,6 +259,7 @@ class WalkingController:
         self.swing_path = None
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
         self.landed: dict[int, np.ndarray] = {}  # step index -> (3,) sole at touchdown, m
+        self.plan_offset = 0.0  # how far the step adjustments moved the footprints along x, m
         self.landing_error = np.nan  # of the last touchdown, m
         self.failures = 0
         self.skips = 0
@@ -275,15 +289,51 @@ class WalkingController:
         self.preview = PreviewController(
             self.com_height - self.ground, cfg.dt, preview_time=cfg.preview_time
         )
-        n = round((self.plan.duration + cfg.preview_time) / cfg.dt) + 2
-        self.zmp_table = zmp_reference(self.plan, np.arange(n) * cfg.dt)
-        # The sideways ZMP pulled zmp_inset inside the sole lines (the straight plan's
-        # lines are y_mid ± half_width), double-support transfers scaled alike.
-        inset = 1.0 - cfg.zmp_inset / self.half_width
-        self.zmp_table[:, 1] = self.y_mid + inset * (self.zmp_table[:, 1] - self.y_mid)
+        self.zmp_table = self._zmp_reference()
         self.servo = np.zeros((3, 2))
         self.servo[0] = kin.com[:2]
         self.servo_error = np.zeros(2)
+
+    def _zmp_reference(self) -> np.ndarray:
+        """(N, 2) ZMP reference of the plan, m, sampled every tick from plan time 0 to
+        the preview horizon past the plan's end."""
+        cfg = self.config
+        n = round((self.plan.duration + cfg.preview_time) / cfg.dt) + 2
+        table = zmp_reference(self.plan, np.arange(n) * cfg.dt)
+        # The sideways ZMP pulled zmp_inset inside the sole lines (the straight plan's
+        # lines are y_mid ± half_width), double-support transfers scaled alike.
+        inset = 1.0 - cfg.zmp_inset / self.half_width
+        table[:, 1] = self.y_mid + inset * (table[:, 1] - self.y_mid)
+        return table
+
+    def _adjust_footsteps(self, state: State, kin: kinematics.Kinematics) -> None:
+        """Move the next footprint, and those after it, by the sagittal DCM error.
+
+        The divergent component of motion ``ξ = c + ċ / ω`` (x, m; c the model's CoM)
+        moves away from the ZMP as ``ξ̇ = ω (ξ - p)``: an error ``e = ξ - ξ_ref`` against
+        the preview servo's CoM at liftoff grows to ``e exp(ω T)`` by the touchdown a
+        swing of ``T`` later, and the footprint moved by that much puts the next support
+        under the DCM the robot really has (the capture point of Pratt et al. 2006; step
+        location adjustment as in Griffin et al. 2017). Bounded by
+        ``step_adjustment_limit``; the ZMP reference, and with it the servo's CoM, follows
+        the moved footprints.
+
+        The later footprints move too, keeping the step length from the moved one: the
+        plan is re-anchored where the robot is, and a robot that keeps lagging its plan
+        takes shorter steps and walks less far (README, walking). Moving the next
+        footprint only, the plan's later ones kept, left the servo's CoM running ahead of
+        the robot: 4 of the 11 free walks that fell without adjustment stood, against 9.
+        """
+        cfg = self.config
+        step = self.plan.steps[self.step_index]
+        xi = kin.com[0] + (kin.J_com[0] @ state.v) / self.omega
+        xi_ref = self.servo[0, 0] + self.servo[1, 0] / self.omega
+        growth = np.exp(self.omega * (step.t_touchdown - step.t_liftoff))
+        limit = cfg.step_adjustment_limit
+        shift = float(np.clip(growth * (xi - xi_ref), -limit, limit))
+        self.plan = shift_steps(self.plan, self.step_index, np.array([shift, 0.0]))
+        self.zmp_table = self._zmp_reference()
+        self.plan_offset += shift
 
     def _zmp_window(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         """The ZMP reference now and over the preview horizon (plan time ``tau``)."""
@@ -315,11 +365,20 @@ class WalkingController:
             if tau >= t_lift - cfg.ramp_time:
                 contact.ramp_to(0.0)
             if contact.weight == 0.0 and tau >= t_lift:
+                if cfg.step_adjustment_limit > 0.0:
+                    self._adjust_footsteps(state, kin)
+                    step = self.plan.steps[self.step_index]
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
                 p1 = np.array([*step.position, self.ground - cfg.touchdown_depth])
                 self.swing_path = swing_trajectory(
-                    p0, p1, t_lift, step.t_touchdown, cfg.clearance, cfg.swing_horizontal_end
+                    p0,
+                    p1,
+                    t_lift,
+                    step.t_touchdown,
+                    cfg.clearance,
+                    cfg.swing_horizontal_end,
+                    cfg.swing_ramp,
                 )
                 self.swing.frame = SOLE[step.side]
         elif self.swinging is not None:
@@ -469,6 +528,7 @@ class WalkingController:
             "plan_delay": self.delay,
             "steps_done": self.step_index,
             "landing_error": self.landing_error,
+            "plan_offset": self.plan_offset,
             "solve_time": result.timings["solve"],
             "kinematics_time": kinematics_time,
             "model_time": result.timings["model"],

@@ -88,7 +88,13 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             t_start=g.t_start,
             first_swing=g.first_swing,
         )
-        config = WalkingConfig(gait=gait, feedback=c.name, clearance=g.clearance, **stack)
+        config = WalkingConfig(
+            gait=gait,
+            feedback=c.name,
+            clearance=g.clearance,
+            step_adjustment_limit=g.step_adjustment,
+            **stack,
+        )
         return WalkingController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")
 

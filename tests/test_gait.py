@@ -9,8 +9,11 @@ from scipy.spatial import Delaunay
 from coex_ctrl.gait import (
     GaitParameters,
     PreviewController,
+    minimum_jerk,
     plan_footsteps,
+    shift_steps,
     swing_trajectory,
+    trapezoidal_acceleration,
     zmp_reference,
 )
 
@@ -79,6 +82,42 @@ def test_plan_phases(plan):
         assert plan.phase_at(step.t_liftoff - 0.01).kind == "double"
     assert plan.phase_at(-1.0) is phases[0]
     assert plan.phase_at(plan.duration + 1.0) is phases[-1]
+
+
+def test_shift_steps_moves_the_footprints_from_one_on(plan):
+    """Footprints 3 and after move by the offset, the earlier ones stay; every step still
+    starts where its foot last landed; timing, sides and the phases' support feet follow;
+    the ZMP reference steps through the moved feet; with a count, only that many move."""
+    offset = np.array([-0.05, 0.0])
+    moved = shift_steps(plan, 3, offset)
+    for k, (old, new) in enumerate(zip(plan.steps, moved.steps, strict=True)):
+        assert new.side == old.side and new.t_liftoff == old.t_liftoff
+        assert new.t_touchdown == old.t_touchdown
+        assert np.allclose(new.position, old.position + (offset if k >= 3 else 0.0))
+    assert np.allclose(moved.steps[0].start, RIGHT0) and np.allclose(moved.steps[1].start, LEFT0)
+    for prev, step in zip(moved.steps, moved.steps[2:], strict=False):
+        assert np.allclose(step.start, prev.position)
+    assert [(p.t_begin, p.kind) for p in moved.phases] == [(p.t_begin, p.kind) for p in plan.phases]
+    step = moved.steps[3]
+    t_mid = 0.5 * (step.t_liftoff + step.t_touchdown)
+    later = moved.steps[4].t_liftoff + 0.01  # single support on footprint 3
+    assert np.allclose(moved.support_feet_at(later)[step.side], step.position)
+    stance = moved.steps[2]  # the other foot, on the unmoved footprint 2
+    assert np.allclose(moved.support_feet_at(t_mid)[stance.side], stance.position)
+    t = np.arange(0.0, moved.duration, DT)
+    for ti, z in zip(t[::8], zmp_reference(moved, t)[::8], strict=True):
+        assert _inside_support(z, moved.support_feet_at(ti)), ti
+    one = shift_steps(plan, 3, offset, count=1)  # footprint 3 only: step 5 starts there
+    assert np.allclose(one.steps[3].position, plan.steps[3].position + offset)
+    assert np.allclose(one.steps[4].position, plan.steps[4].position)
+    assert np.allclose(one.steps[5].position, plan.steps[5].position)
+    assert np.allclose(one.steps[5].start, one.steps[3].position)
+    with pytest.raises(ValueError, match="count must be >= 1 or None, got 0"):
+        shift_steps(plan, 3, offset, count=0)
+    with pytest.raises(ValueError, match=r"first must be a step index in \[0, 10\), got 10"):
+        shift_steps(plan, 10, offset)
+    with pytest.raises(ValueError, match="offset must be a finite"):
+        shift_steps(plan, 0, np.array([np.nan, 0.0]))
 
 
 def _inside_support(point: np.ndarray, feet: dict[str, np.ndarray]) -> bool:
@@ -175,6 +214,48 @@ def test_swing_travels_first_and_descends_onto_the_footprint():
         assert np.allclose((early(t + h)[1] - early(t - h)[1]) / (2 * h), acc, atol=1e-3)
     peak = [max(abs(f(t)[2][0]) for t in times) for f in (early, whole)]
     assert peak[0] / peak[1] == pytest.approx(1 / 0.8**2, rel=0.02)
+
+
+@pytest.mark.parametrize("ramp", [0.05, 0.1, 0.25])
+def test_trapezoidal_acceleration_profile(ramp):
+    """Rest to rest from 0 to 1; the acceleration is piecewise linear with the peak
+    4 / (1 - 2 r), held between the ramps; velocity and acceleration are continuous and
+    match finite differences; below the quintic's peak of 5.77 for r < 0.15."""
+    profile = trapezoidal_acceleration(ramp)
+    assert profile(0.0) == (0.0, 0.0, 0.0) and profile(1.0) == (1.0, 0.0, 0.0)
+    assert profile(1.0 - 1e-12)[0] == pytest.approx(1.0, abs=1e-9)
+    assert profile(0.5)[0] == pytest.approx(0.5) and profile(0.5)[2] == pytest.approx(0.0, abs=1e-9)
+    s = np.linspace(0.0, 1.0, 4001)
+    g, dg, ddg = np.array([profile(x) for x in s]).T
+    peak = 4.0 / (1.0 - 2.0 * ramp)
+    assert np.abs(ddg).max() == pytest.approx(peak)
+    assert np.allclose(ddg[(s >= ramp) & (s <= 0.5 - ramp)], peak)
+    assert np.all(np.diff(g) >= 0.0) and dg.max() == pytest.approx(2.0)  # v = A (1/2 - r)
+    assert np.abs(np.diff(ddg)).max() <= 4.0 / (ramp * (1 - 2 * ramp)) * (s[1] - s[0]) + 1e-9
+    h = 1e-6
+    for x in np.linspace(0.01, 0.99, 23):
+        plus, minus, here = profile(x + h), profile(x - h), profile(x)
+        assert (plus[0] - minus[0]) / (2 * h) == pytest.approx(here[1], abs=1e-6)
+        assert (plus[1] - minus[1]) / (2 * h) == pytest.approx(here[2], abs=1e-5)
+    quintic_peak = max(abs(minimum_jerk(x)[2]) for x in s)
+    assert quintic_peak == pytest.approx(10.0 / np.sqrt(3.0), rel=1e-4)
+    assert (peak < quintic_peak) == (ramp < 0.15)
+
+
+def test_swing_with_trapezoidal_acceleration():
+    """The swing's horizontal path follows the profile (its peak acceleration 4 / (1 - 2 r)
+    d / T²), the height path is the quintic's, the ends are at rest."""
+    p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
+    swing = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025, horizontal_ramp=0.05)
+    quintic = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025)
+    times = np.linspace(1.0, 1.33, 661)
+    acc = np.array([swing(t)[2] for t in times])
+    assert np.abs(acc[:, 0]).max() == pytest.approx(4.0 / 0.9 * 0.386 / 0.33**2)
+    for t in times:
+        assert swing(t)[0][2] == pytest.approx(quintic(t)[0][2])
+    assert np.allclose(swing(1.33)[0], p1) and not swing(1.33)[1].any()
+    with pytest.raises(ValueError, match=r"horizontal_ramp must be in \(0, 0.25\], got 0.3"):
+        swing_trajectory(p0, p1, 1.0, 1.33, horizontal_ramp=0.3)
 
 
 @pytest.mark.parametrize(

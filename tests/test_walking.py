@@ -6,6 +6,8 @@ with the nominal wearer's model on a light and a heavy wearer, quiet stance.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -111,6 +113,49 @@ def test_rerun_log_shows_push_zmp_and_phase(first_steps, tmp_path) -> None:
     assert pushed.size and PUSH.start <= pushed.min() and pushed.max() < PUSH.start + 0.1
 
 
+def test_step_adjustment_moves_the_plan_by_the_grown_dcm_error() -> None:
+    """At liftoff a DCM error e (the CoM behind the preview servo's, at rest) moves the
+    next footprint and all later ones by e exp(ω T) along x (T the swing), bounded by the
+    limit; the earlier footprints, the timing and the y stay; the ZMP reference follows
+    the moved footprints; plan_offset adds the moves up."""
+    from coex_ctrl import kinematics
+
+    model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
+    q = standing_pose(model, KNEE)
+    config = WalkingConfig(gait=GAIT, step_adjustment_limit=0.05)
+    controller = WalkingController(model, q[7:], config)
+    kin = kinematics.compute(model, q, np.zeros(model.nv), list(controller.wbc.frames))
+    controller._start(kin)
+    state = SimpleNamespace(v=np.zeros(model.nv))
+    before, table = controller.plan, controller.zmp_table.copy()
+    controller.step_index = 2
+    step = before.steps[2]
+    T = step.t_touchdown - step.t_liftoff
+    controller.servo[:] = 0.0
+    controller.servo[0] = kin.com[:2] + [0.01, 0.0]  # the CoM 1 cm behind, both at rest
+    controller._adjust_footsteps(state, kin)
+    shift = -0.01 * np.exp(controller.omega * T)
+    assert -0.05 < shift < -0.02
+    for k, (old, new) in enumerate(zip(before.steps, controller.plan.steps, strict=True)):
+        moved = shift if k >= 2 else 0.0
+        assert new.position == pytest.approx(old.position + [moved, 0.0])
+        assert new.t_touchdown == old.t_touchdown
+    assert controller.plan_offset == pytest.approx(shift)
+    i = round(before.steps[3].t_liftoff / config.dt)  # single support on footprint 2
+    assert controller.zmp_table[i, 0] == pytest.approx(table[i, 0] + shift)
+    assert controller.zmp_table[i, 1] == pytest.approx(table[i, 1])
+    assert np.array_equal(
+        controller.zmp_table[: round(step.t_liftoff / config.dt)],
+        table[: round(step.t_liftoff / config.dt)],
+    )
+    controller.servo[0, 0] = kin.com[0] - 0.1  # 10 cm ahead: the move is bounded
+    controller._adjust_footsteps(state, kin)
+    assert controller.plan.steps[2].position[0] == pytest.approx(
+        before.steps[2].position[0] + shift + 0.05
+    )
+    assert controller.plan_offset == pytest.approx(shift + 0.05)
+
+
 def test_walking_refuses_native_daqp() -> None:
     model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
     with pytest.raises(ValueError, match="damped"):
@@ -143,6 +188,7 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert isinstance(controller.feedback, FEEDBACKS[name])
     assert controller.config.gait.step_length == walk.gait.step_length
     assert controller.config.clearance == walk.gait.clearance
+    assert controller.config.step_adjustment_limit == walk.gait.step_adjustment == 0.0
 
 
 def test_paper_run_writes_its_metrics(tmp_path) -> None:
@@ -170,7 +216,7 @@ def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path) ->
     """scenarios/paper_push.toml for 8 s (the pushes at 5.61 s, +x, and 7.41 s, -y), the
     controller's model the nominal wearer's: no fall, and the CoM's forward progress over
     the last step period within 10 % of the plan's (the ZMP reference over the same
-    window, both averaged over the period)."""
+    window, both averaged over the period, before the step adjustments moved it)."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -186,7 +232,8 @@ def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path) ->
     trace = result.trace
     window = trace.t > trace.t[-1] - scenario.gait.step_period
     progress = trace.com[window, 0].mean() - trace.com[0, 0]
-    planned = trace.zmp_ref[window, 0].mean() - trace.zmp_ref[0, 0]
+    moved = trace.diagnostics["plan_offset"][window].mean()  # by the step adjustments
+    planned = trace.zmp_ref[window, 0].mean() - moved - trace.zmp_ref[0, 0]
     assert planned > 0.5
     assert abs(progress - planned) <= 0.1 * planned, (progress, planned)
 

@@ -6,9 +6,16 @@ preview control of the cart-table model), :mod:`coex_ctrl.gait.swing` (swing-foo
 trajectories). World frame: z up, x forward, y left; SI units.
 """
 
-from coex_ctrl.gait.footsteps import Footstep, FootstepPlan, GaitParameters, Phase, plan_footsteps
+from coex_ctrl.gait.footsteps import (
+    Footstep,
+    FootstepPlan,
+    GaitParameters,
+    Phase,
+    plan_footsteps,
+    shift_steps,
+)
 from coex_ctrl.gait.preview import PreviewController
-from coex_ctrl.gait.swing import swing_trajectory
+from coex_ctrl.gait.swing import minimum_jerk, swing_trajectory, trapezoidal_acceleration
 from coex_ctrl.gait.zmp import zmp_reference
 
 __all__ = [
@@ -17,7 +24,10 @@ __all__ = [
     "GaitParameters",
     "Phase",
     "PreviewController",
+    "minimum_jerk",
     "plan_footsteps",
+    "shift_steps",
     "swing_trajectory",
+    "trapezoidal_acceleration",
     "zmp_reference",
 ]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Footstep", "FootstepPlan", "GaitParameters", "Phase", "plan_footsteps"]
+__all__ = ["Footstep", "FootstepPlan", "GaitParameters", "Phase", "plan_footsteps", "shift_steps"]
 
 SIDES = ("left", "right")
 
@@ -162,21 +162,63 @@ def plan_footsteps(params: GaitParameters, left0: np.ndarray, right0: np.ndarray
             raise ValueError(f"{side}0 must be a finite (2,) position, got {pos!r}")
     x0, y_mid = 0.5 * (feet["left"] + feet["right"])
     lateral = {"left": y_mid + 0.5 * params.step_width, "right": y_mid - 0.5 * params.step_width}
+    targets = []
+    swing = params.first_swing
+    for k in range(params.n_steps):
+        x = x0 + min(k + 1, params.n_steps - 1) * params.step_length
+        targets.append(np.array([x, lateral[swing]]))
+        swing = "left" if swing == "right" else "right"
+    return _assemble(params, feet, targets)
+
+
+def shift_steps(
+    plan: FootstepPlan, first: int, offset: np.ndarray, count: int | None = None
+) -> FootstepPlan:
+    """The plan with ``count`` footprints from ``first`` on moved by ``offset``, timing
+    unchanged.
+
+    A footstep adjustment: the steps from a moved footprint start there, the phases'
+    support feet follow, the other footprints stay.
+
+    Args:
+        plan: the plan to change.
+        first: index of the first footprint to move, in [0, number of steps).
+        offset: (2,) world (x, y) displacement, m.
+        count: how many footprints to move (>= 1); None: all from ``first`` on.
+    """
+    offset = np.asarray(offset, dtype=float)
+    if offset.shape != (2,) or not np.all(np.isfinite(offset)):
+        raise ValueError(f"offset must be a finite (2,) displacement, got {offset!r}")
+    if not 0 <= first < len(plan.steps):
+        raise ValueError(f"first must be a step index in [0, {len(plan.steps)}), got {first}")
+    if count is not None and count < 1:
+        raise ValueError(f"count must be >= 1 or None, got {count}")
+    last = len(plan.steps) if count is None else first + count
+    targets = [
+        step.position + (offset if first <= k < last else 0.0) for k, step in enumerate(plan.steps)
+    ]
+    return _assemble(plan.params, plan.phases[0].feet, targets)
+
+
+def _assemble(
+    params: GaitParameters, feet0: dict[str, np.ndarray], targets: list[np.ndarray]
+) -> FootstepPlan:
+    """Steps and support phases of the footprints ``targets`` (the feet alternate from
+    ``params.first_swing``) from the initial feet ``feet0``, on the gait's clock."""
+    feet = dict(feet0)
     t_ds, period = params.double_support_time, params.step_period
     phases = [Phase(0.0, params.t_start, "double", dict(feet))]
     steps = []
     swing = params.first_swing
-    for k in range(params.n_steps):
+    for k, target in enumerate(targets):
         stance = "left" if swing == "right" else "right"
         t_k = params.t_start + k * period
-        x = x0 + min(k + 1, params.n_steps - 1) * params.step_length
-        target = np.array([x, lateral[swing]])
         steps.append(Footstep(swing, target, feet[swing], t_k + t_ds, t_k + period))
         phases.append(Phase(t_k, t_k + t_ds, "double", dict(feet)))
         phases.append(Phase(t_k + t_ds, t_k + period, stance, {stance: feet[stance]}))
         feet[swing] = target
         swing = stance
-    t_end = params.t_start + params.n_steps * period
+    t_end = params.t_start + len(targets) * period
     phases.append(Phase(t_end, t_end + period, "double", dict(feet)))
     if params.t_start == 0.0:
         phases.pop(0)

@@ -55,7 +55,8 @@ def zmp_reference(plan: FootstepPlan, t: np.ndarray) -> np.ndarray:
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     zmp = np.empty((t.size, 2))
-    index = np.array([plan.phase_index_at(ti) for ti in t], dtype=int)
+    starts = np.array([phase.t_begin for phase in plan.phases])
+    index = np.maximum(np.searchsorted(starts, t, side="right") - 1, 0)  # phase_index_at
     t_ds = plan.params.double_support_time
     phases = plan.phases
     for i, phase in enumerate(phases):
