@@ -92,6 +92,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             gait=gait,
             feedback=c.name,
             clearance=g.clearance,
+            swing_horizontal_end=g.horizontal_end,
             step_adjustment_limit=g.step_adjustment,
             **stack,
         )

@@ -86,6 +86,12 @@ class GaitSection:
     t_start: float = _f(2.75, "walking: quiet double stance before the first step, s", 0.0, 100.0)
     first_swing: str = _f("left", "walking: the foot that swings first", choices=("left", "right"))
     clearance: float = _f(0.025, "walking: swing-foot height at mid-swing, m", 0.0, 0.2)
+    horizontal_end: float = _f(
+        1.0,
+        "walking: fraction of the swing by which the foot's horizontal travel is done",
+        0.5,
+        1.0,
+    )
     step_adjustment: float = _f(
         0.0, "walking: largest DCM step adjustment of a footprint along x, m (0: off)", 0.0, 0.3
     )
