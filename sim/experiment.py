@@ -93,6 +93,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             feedback=c.name,
             clearance=g.clearance,
             swing_horizontal_end=g.horizontal_end,
+            swing_ramp=g.swing_ramp or None,
             step_adjustment_limit=g.step_adjustment,
             **stack,
         )

@@ -92,6 +92,12 @@ class GaitSection:
         0.5,
         1.0,
     )
+    swing_ramp: float = _f(
+        0.0,
+        "walking: ramp fraction of the swing's trapezoidal horizontal acceleration (0: quintic)",
+        0.0,
+        0.25,
+    )
     step_adjustment: float = _f(
         0.0, "walking: largest DCM step adjustment of a footprint along x, m (0: off)", 0.0, 0.3
     )
