@@ -22,8 +22,8 @@ Two back-ends, chosen by name in :func:`solve`:
   inequality rows (the optimal violations are unique, so those rows' values are fixed).
   Their other inequality rows stay as constraints, relaxed by any violation below
   ``FIX_TOL``. DAQP solves a level's QP in the basis of the level's singular vectors,
-  where the Hessian is diagonal and its zero block (the freedom the level leaves) gets
-  proximal iterations of its own.
+  where the Hessian is diagonal: DAQP's semi-proximal iterations then act on its zero
+  entries only (the freedom the level leaves), within the one call.
 
 A failed solve never raises: the result carries ``status`` and the best ``x`` found
 (NaN if none).
@@ -45,11 +45,6 @@ INF = 1e30  # DAQP's infinity
 RANK_TOL = 1e-4  # relative singular-value threshold of the null-space basis
 FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
-PROX_RHO = 1e-6  # proximal weight of the cascade's QPs (relative to unit rows)
-PROX_ITERATIONS = 30
-PROX_TOL = 1e-12  # relative step at which the proximal iterations have converged
-PROX_FLOOR = 1e-7  # relative step below which a step that no longer halves is QP noise
-PROX_RHO_MIN = 1e-9  # smallest proximal weight (DAQP factors P + ρ I)
 ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the solution
 # Held rows get this much more room in the QP of a solver that is accurate only to about
 # its tolerance (OSQP, ProxQP): otherwise an active held row makes them report infeasible.
@@ -73,10 +68,16 @@ _TIGHT = {
         "max_iter": 10000,
     },
 }
-_DAQP_SETTINGS = (  # the tight solve, then its retries (see _qp)
-    {"primal_tol": 1e-9},
-    {"primal_tol": 1e-7},
-    {"primal_tol": 1e-7, "eps_prox": 1e-6},
+# DAQP on a level's QP. Its semi-proximal iterations act on the Hessian's zero diagonal
+# entries and stop when a step moves x by less than eta_prox / eps_prox (eps_prox 1e-6 by
+# default): 1e-7 first, as far as the physics level's equalities need (tests/test_hqp.py,
+# single-support physics), within 1000 iterations; where that tolerance is below what a
+# level's round-off lets the iterations reach, 1e-6. Then the retries (see _qp).
+_DAQP_SETTINGS = (
+    {"primal_tol": 1e-9, "eta_prox": 1e-13, "iter_limit": 1000},
+    {"primal_tol": 1e-9, "eta_prox": 1e-12},
+    {"primal_tol": 1e-7, "eta_prox": 1e-12},
+    {"primal_tol": 1e-7, "eta_prox": 1e-12, "eps_prox": 1e-6},
 )
 
 
@@ -296,43 +297,6 @@ def _row_space(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     return U[:, :rank], sv[:rank], Vt[:rank].T, Vt[rank:].T
 
 
-def _proximal_qp(
-    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, flat: slice, solver: str
-) -> np.ndarray | None:
-    """A minimiser of a convex QP whose Hessian is zero on the variables ``flat`` only.
-
-    Proximal point iterations on those variables, ``u+ = argmin ½ yᵀ P y + qᵀ y +
-    ½ ρ ‖u - u_j‖²``, make every QP strictly convex and converge to an exact minimiser
-    (the one nearest the start, u = 0, where the cost is flat) at a rate ρ / (κ + ρ) per
-    iteration, κ the curvature the constraints give the cost along u. DAQP needs this
-    (it wants a positive definite Hessian). Where the steps stop halving, ρ is divided
-    by 10 (down to PROX_RHO_MIN); a step that no longer halves below PROX_FLOOR is the
-    QPs' own round-off and ends the iterations. OSQP and ProxQP take the singular QP
-    as it is, in one solve.
-    """
-    if solver != "daqp" or flat.start == flat.stop:
-        return _qp(P, q, G, h, solver)
-    index = np.arange(len(q))[flat]
-    rho, y, last = PROX_RHO, np.zeros(len(q)), np.inf
-    for _ in range(PROX_ITERATIONS):
-        P_rho = P.copy()
-        P_rho[index, index] += rho
-        q_rho = q.copy()
-        q_rho[flat] -= rho * y[flat]
-        solution = _qp(P_rho, q_rho, G, h, solver)
-        if solution is None:
-            return None
-        step = float(np.linalg.norm(solution[flat] - y[flat]))
-        y = solution
-        size = 1.0 + float(np.linalg.norm(y[flat]))
-        if step <= PROX_TOL * size or (step > 0.5 * last and step <= PROX_FLOOR * size):
-            break  # converged, or down to the QPs' own accuracy
-        if step > 0.5 * last:
-            rho = max(0.1 * rho, PROX_RHO_MIN)  # slow: the flat directions' pull is weak
-        last = step
-    return y
-
-
 def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str):
     """``argmin ½ yᵀ P y + qᵀ y`` subject to ``G y <= h`` (None if not found).
 
@@ -342,9 +306,10 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
     if solver == "daqp":
         lower, sense = np.full(len(h), -INF), np.zeros(len(h), dtype=np.int32)
         for settings in _DAQP_SETTINGS:
-            # At a degenerate vertex (more active rows than free variables) the held rows'
-            # accumulated round-off can exceed the tight tolerance: retry looser, then
-            # with DAQP's own proximal iterations.
+            # The proximal iterations' tolerance first; at a degenerate vertex (more active
+            # rows than free variables) the held rows' accumulated round-off can exceed the
+            # tight primal tolerance: retry looser, then with proximal iterations on every
+            # variable.
             x, _, exitflag, _ = daqp.solve(P, q, G, np.minimum(h, INF), lower, sense, **settings)
             if exitflag in (1, 2) and np.all(np.isfinite(x)):
                 return np.asarray(x, dtype=float)
@@ -362,8 +327,8 @@ def _solve_cascade(
     Level k in the variables (z, w), x = x* + Z z and w the violations of its m rows:
     minimise ½‖A Z z - (b - A x*)‖² + ½‖w‖² subject to ``lower - w <= C x <= upper + w``
     and the satisfied inequality rows of the levels above. When the minimum-norm
-    least-squares step already satisfies every inequality, it is that QP's solution
-    (the one the proximal iterations converge to) and no QP is solved.
+    least-squares step already satisfies every inequality, it is a solution of that QP
+    and no QP is solved.
     """
     x = np.zeros(n)
     Z = np.eye(n)
@@ -388,14 +353,13 @@ def _solve_cascade(
         if not feasible and (m > 0 or np.any(AZ)):
             # The least-squares step breaks an inequality (by more than the holding
             # tolerance) and the level has something to choose: solve its QP.
-            if solver == "daqp":  # in y: the proximal iterations act on the flat y0 only
+            if solver == "daqp":  # in y: DAQP's proximal iterations act on the flat y0 only
                 V, rank = np.hstack((V1, N)), len(s)
-                flat = slice(rank, r) if damping == 0 else slice(r, r)
                 hessian = np.concatenate((s**2 + damping**2, np.full(r - rank, damping**2)))
                 P = np.diag(np.concatenate((hessian, np.ones(m))))
                 q = np.concatenate((-c, np.zeros(r - rank + m)))
             else:  # in z: OSQP and ProxQP take the singular Hessian as it is
-                V, flat = np.eye(r), slice(0, 0)
+                V = np.eye(r)
                 P = np.eye(r + m)
                 P[:r, :r] = AZ.T @ AZ + damping**2 * np.eye(r)
                 q = np.concatenate((-AZ.T @ residual, np.zeros(m)))
@@ -411,7 +375,7 @@ def _solve_cascade(
                 # where the held rows' round-off makes the QP look infeasible, a little
                 # more (still far below FIX_TOL).
                 h = np.concatenate((h_own, h_held + margin))
-                y = _proximal_qp(P, q, G, h, flat, solver)
+                y = _qp(P, q, G, h, solver)
                 if y is not None:
                     break
             if y is None:

@@ -67,11 +67,6 @@ KNOWN = {
     ("test_residuals_match_cascade_reference", "cascade:proxqp"): _FIRST_ORDER,
     ("test_wbc_sized_hierarchies", "cascade:osqp"): _FIRST_ORDER,
     ("test_wbc_sized_hierarchies", "cascade:proxqp"): _FIRST_ORDER,
-    ("test_wbc_sized_hierarchies", "cascade:daqp"): (
-        "DAQP reports 1 of the 8 WBC-sized instances infeasible at a degenerate vertex "
-        "(an unloaded sole: more active rows than free variables) even after the looser "
-        "and proximal retries; the residuals it returns match the reference"
-    ),
     ("test_adding_or_removing", "cascade:osqp"): _FIRST_ORDER,
     ("test_adding_or_removing", "cascade:proxqp"): _FIRST_ORDER,
     ("test_lower_level_cannot_push", "cascade:osqp"): _FIRST_ORDER,
@@ -553,7 +548,7 @@ def test_cascade_skips_a_level_its_qp_calls_infeasible(monkeypatch: pytest.Monke
         Level(np.array([[1.0, 0.0, 0.0]]), [2.0]),  # x0 = 2: QP (breaks level 0)
         Level(np.array([[0.0, 1.0, 0.0]]), [3.0]),  # x1 = 3: least squares
     ]
-    monkeypatch.setattr(hqp, "_proximal_qp", lambda *args, **kwargs: None)
+    monkeypatch.setattr(hqp, "_qp", lambda *args, **kwargs: None)
     result = hqp.solve(levels, "cascade:daqp")
     assert result.status == "cascade:daqp skipped level 1"
     assert result.usable and not result.ok
