@@ -110,9 +110,8 @@ def main() -> None:
         f"wbc: {len(wbc_set)} kept of {args.wbc} drawn ({wbc_rejected} rejected by the filter)"
     )
     rows: dict[tuple[str, str], Row] = {}
-    with Guarded(hqp.solve, args.timeout) as guard:
-        for backend in hqp.SOLVERS:  # warm-up: imports, first calls
-            guard(sets["random"][0].levels, backend)
+    warmup = [(sets["random"][0].levels, backend) for backend in hqp.SOLVERS]  # compiles
+    with Guarded(hqp.solve, args.timeout, warmup) as guard:
         for name, instances in sets.items():
             for backend in hqp.SOLVERS:
                 rows[name, backend] = measure(guard, instances, backend, args.repeats)

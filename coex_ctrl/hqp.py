@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import daqp
 import numpy as np
 import qpsolvers
+from numba import njit
 
 __all__ = ["SOLVERS", "HQPResult", "Level", "LevelResidual", "solve"]
 
@@ -186,6 +187,7 @@ class HQPResult:
         return bool(np.all(np.isfinite(self.x))) and (self.ok or " skipped level " in self.status)
 
 
+@njit(cache=True)
 def _violation(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray) -> np.ndarray:
     y = C @ x
     return np.maximum(0.0, np.maximum(lower - y, y - upper))
@@ -268,33 +270,133 @@ def _solve_daqp_native(parts: list, n: int) -> tuple[np.ndarray, str]:
     return np.full(n, np.nan), f"daqp exit flag {exitflag}"
 
 
+@njit(cache=True)
 def _null_space(M: np.ndarray) -> np.ndarray:
     """Orthonormal basis (columns) of the null space of M."""
-    if M.shape[0] == 0:
-        return np.eye(M.shape[1])
-    _, sv, Vt = np.linalg.svd(M)
-    rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
-    return Vt[rank:].T
+    return _row_space(M)[3]
 
 
-def _one_sided(M: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+@njit(cache=True)
+def _one_sided(
+    M: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``G z <= h`` for ``lower <= y + M z <= upper`` (infinite sides dropped)."""
-    hi, lo = np.isfinite(upper), np.isfinite(lower)
-    return np.vstack((M[hi], -M[lo])), np.concatenate((upper[hi] - y[hi], y[lo] - lower[lo]))
+    hi, lo = np.flatnonzero(np.isfinite(upper)), np.flatnonzero(np.isfinite(lower))
+    G = np.empty((len(hi) + len(lo), M.shape[1]))
+    h = np.empty(len(hi) + len(lo))
+    for k, i in enumerate(hi):
+        G[k], h[k] = M[i], upper[i] - y[i]
+    for k, i in enumerate(lo):
+        G[len(hi) + k], h[len(hi) + k] = -M[i], y[i] - lower[i]
+    return G, h
 
 
 def _found(solution: qpsolvers.Solution) -> bool:
     return bool(solution.found) and solution.x is not None and bool(np.all(np.isfinite(solution.x)))
 
 
+@njit(cache=True)
 def _row_space(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``M = U1 diag(s) V1ᵀ`` over the singular values kept by RANK_TOL, and an
     orthonormal basis ``N`` of the rest (M's numerical null space), from one SVD."""
-    if M.shape[0] == 0:
-        return np.zeros((0, 0)), np.zeros(0), np.zeros((M.shape[1], 0)), np.eye(M.shape[1])
+    n = M.shape[1]
+    if M.shape[0] == 0 or n == 0:
+        return np.zeros((M.shape[0], 0)), np.zeros(0), np.zeros((n, 0)), np.eye(n)
     U, sv, Vt = np.linalg.svd(M)
     rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
-    return U[:, :rank], sv[:rank], Vt[:rank].T, Vt[rank:].T
+    V = np.ascontiguousarray(Vt.T)
+    return (
+        np.ascontiguousarray(U[:, :rank]),
+        sv[:rank].copy(),
+        np.ascontiguousarray(V[:, :rank]),
+        np.ascontiguousarray(V[:, rank:]),
+    )
+
+
+@njit(cache=True)
+def _level_qp(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    Z: np.ndarray,
+    x: np.ndarray,
+    G_held: np.ndarray,
+    h_held: np.ndarray,
+    damping: float,
+):
+    """One level of the cascade (see :func:`_solve_cascade`) at ``x``, in ``z``.
+
+    Returns the minimum-norm (damped) least-squares step ``z``, the null space ``N`` of
+    ``A Z`` and, when that step breaks an inequality (by more than HOLD_TOL) and the
+    level has something to choose, the level's QP in the variables (y, w),
+    ``z = V y``: the diagonal of its Hessian, its linear term, and its rows
+    ``G (y, w) <= h``, the first ``len(h_own)`` the level's own (``h_own``), the others
+    the held rows (``h_held``); otherwise V is empty.
+    """
+    r, m = Z.shape[1], len(lower)
+    AZ = A @ Z
+    residual = b - A @ x
+    # The level's cost in the basis of AZ's SVD, z = V y = V1 y1 + N y0:
+    # ½‖AZ z - residual‖² + ½λ²‖z‖² = ½ Σ (s² + λ²) y1² - (s U1ᵀ residual)ᵀ y1 + ½λ²‖y0‖²,
+    # a diagonal Hessian, zero on AZ's null space when the level is not damped.
+    U1, s, V1, N = _row_space(AZ)
+    c = s * (U1.T @ residual)
+    z = V1 @ (c / (s**2 + damping**2))
+    G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
+    G_hz, h_hz = G_held @ Z, h_held - G_held @ x
+    feasible = np.all(G_own @ z <= h_own + HOLD_TOL) and np.all(G_hz @ z <= h_hz + HOLD_TOL)
+    if feasible or (m == 0 and not np.any(AZ)):
+        empty = np.zeros((0, 0))
+        return z, N, empty, np.zeros(0), np.zeros(0), empty, np.zeros(0), np.zeros(0)
+    rank = len(s)
+    V = np.hstack((V1, N))
+    hessian = np.empty(r + m)
+    hessian[:rank] = s**2 + damping**2
+    hessian[rank:r] = damping**2
+    hessian[r:] = 1.0
+    q = np.zeros(r + m)
+    q[:rank] = -c
+    n_own, n_held = len(h_own), len(h_hz)
+    G = np.zeros((n_own + n_held, r + m))
+    G[:n_own, :r] = G_own @ V
+    G[n_own:, :r] = G_hz @ V
+    k = 0  # the violations w: -w on each one-sided own row, in _one_sided's order
+    for i in np.flatnonzero(np.isfinite(upper)):
+        G[k, r + i] = -1.0
+        k += 1
+    for i in np.flatnonzero(np.isfinite(lower)):
+        G[k, r + i] = -1.0
+        k += 1
+    return z, N, V, hessian, q, G, h_own, h_hz
+
+
+@njit(cache=True)
+def _fix_level(
+    A: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    Z: np.ndarray,
+    N: np.ndarray,
+    x: np.ndarray,
+    G_held: np.ndarray,
+    h_held: np.ndarray,
+):
+    """Fix what a level decided at its solution ``x``: its equality rows and its
+    violated rows (their optimal violations are unique) leave the null space ``Z``
+    (``Z N`` when none is violated); its satisfied rows join the held rows
+    ``G_held x <= h_held``, relaxed by their violation plus HOLD_TOL."""
+    viol = _violation(C, lower, upper, x)
+    violated = np.flatnonzero(viol > FIX_TOL)
+    Z = Z @ _null_space(np.vstack((A, C[violated])) @ Z) if len(violated) else Z @ N
+    keep = np.flatnonzero(viol <= FIX_TOL)
+    slack = viol[keep] + HOLD_TOL
+    G_new, h_new = _one_sided(
+        C[keep], np.zeros(len(keep)), lower[keep] - slack, upper[keep] + slack
+    )
+    return Z, np.vstack((G_held, G_new)), np.concatenate((h_held, h_new))
 
 
 def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str):
@@ -326,57 +428,38 @@ def _solve_cascade(
 
     Level k in the variables (z, w), x = x* + Z z and w the violations of its m rows:
     minimise ½‖A Z z - (b - A x*)‖² + ½‖w‖² subject to ``lower - w <= C x <= upper + w``
-    and the satisfied inequality rows of the levels above. When the minimum-norm
-    least-squares step already satisfies every inequality, it is a solution of that QP
-    and no QP is solved.
+    and the satisfied inequality rows of the levels above, posed in the basis of the
+    level's singular vectors (:func:`_level_qp`), where its Hessian is diagonal, for every
+    back-end. When the minimum-norm least-squares step already satisfies every
+    inequality, it is a solution of that QP and no QP is solved.
     """
     x = np.zeros(n)
     Z = np.eye(n)
-    held = (np.zeros((0, n)), np.zeros(0), np.zeros(0))
+    G_held, h_held = np.zeros((0, n)), np.zeros(0)
     skipped: list[int] = []
     for k, (A, b, C, lower, upper) in enumerate(parts):
-        r, m = Z.shape[1], len(lower)
+        r = Z.shape[1]
         if r == 0:
             break
-        AZ = A @ Z
-        residual = b - A @ x
-        # The level's cost in the basis of AZ's SVD, z = V y = V1 y1 + N y0:
-        # ½‖AZ z - residual‖² + ½λ²‖z‖² = ½ Σ (s² + λ²) y1² - (s U1ᵀ residual)ᵀ y1 + ½λ²‖y0‖²,
-        # a diagonal Hessian, zero on AZ's null space when the level is not damped.
-        U1, s, V1, N = _row_space(AZ)
-        damping = dampings[k]
-        c = s * (U1.T @ residual)
-        z = V1 @ (c / (s**2 + damping**2))  # the minimum-norm (damped) least-squares step
-        G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
-        G_held, h_held = _one_sided(held[0] @ Z, held[0] @ x, held[1], held[2])
-        feasible = np.all(G_own @ z <= h_own + HOLD_TOL) and np.all(G_held @ z <= h_held + HOLD_TOL)
-        if not feasible and (m > 0 or np.any(AZ)):
-            # The least-squares step breaks an inequality (by more than the holding
-            # tolerance) and the level has something to choose: solve its QP.
-            if solver == "daqp":  # in y: DAQP's proximal iterations act on the flat y0 only
-                V, rank = np.hstack((V1, N)), len(s)
-                hessian = np.concatenate((s**2 + damping**2, np.full(r - rank, damping**2)))
-                P = np.diag(np.concatenate((hessian, np.ones(m))))
-                q = np.concatenate((-c, np.zeros(r - rank + m)))
-            else:  # in z: OSQP and ProxQP take the singular Hessian as it is
-                V = np.eye(r)
-                P = np.eye(r + m)
-                P[:r, :r] = AZ.T @ AZ + damping**2 * np.eye(r)
-                q = np.concatenate((-AZ.T @ residual, np.zeros(m)))
-            slack = np.vstack((np.eye(m)[np.isfinite(upper)], np.eye(m)[np.isfinite(lower)]))
-            G = np.vstack(
-                (
-                    np.hstack((G_own @ V, -slack)),
-                    np.hstack((G_held @ V, np.zeros((len(h_held), m)))),
-                )
-            )
+        z, N, V, hessian, q, G, h_own, h_hz = _level_qp(
+            A, b, C, lower, upper, Z, x, G_held, h_held, dampings[k]
+        )
+        if V.size:
+            # The least-squares step breaks an inequality and the level has something
+            # to choose: solve its QP.
+            if solver == "daqp":  # in y: its proximal iterations act on the flat y0 only
+                W, P = np.eye(len(q)), np.diag(hessian)
+            else:  # in (z, w): OSQP and ProxQP converge better on the level's own axes
+                W = np.eye(len(q))
+                W[:r, :r] = V
+                P, q, G = (W * hessian) @ W.T, W @ q, G @ W.T
             for margin in (_MARGIN[solver], *_HELD_RETRY):
                 # Room for a first-order solver's accuracy; then, at a degenerate vertex
                 # where the held rows' round-off makes the QP look infeasible, a little
                 # more (still far below FIX_TOL).
-                h = np.concatenate((h_own, h_held + margin))
-                y = _qp(P, q, G, h, solver)
+                y = _qp(P, q, G, np.concatenate((h_own, h_hz + margin)), solver)
                 if y is not None:
+                    y = W.T @ y
                     break
             if y is None:
                 if k == 0:
@@ -388,18 +471,7 @@ def _solve_cascade(
                 continue
             z = V @ y[:r]
         x = x + Z @ z
-        # Fix what this level decided: its equality rows and its violated rows (their
-        # optimal violations are unique); keep its satisfied rows as inequalities.
-        viol = _violation(C, lower, upper, x)
-        violated = viol > FIX_TOL
-        Z = Z @ _null_space(np.vstack((A, C[violated])) @ Z) if violated.any() else Z @ N
-        keep = ~violated
-        slack = viol[keep] + HOLD_TOL
-        held = (
-            np.vstack((held[0], C[keep])),
-            np.concatenate((held[1], lower[keep] - slack)),
-            np.concatenate((held[2], upper[keep] + slack)),
-        )
+        Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held)
     if skipped:
         return x, f"cascade:{solver} skipped level {', '.join(map(str, skipped))}"
     return x, "optimal"

@@ -749,9 +749,17 @@ class Guarded:
     Calling returns ``("ok", value)``, ``("error", message)`` when the function raised, or
     ``("timeout", None)``; a timed-out (or crashed) worker is killed, by its handle, and
     a new one is forked for the next call. Use as a context manager (or :meth:`close`).
+
+    ``warmup`` calls are made in this process first, so that the workers inherit
+    whatever the first calls compile (the cascade's numba kernels take longer to compile
+    than a solve's time limit) instead of compiling against their time limit.
     """
 
-    def __init__(self, function: Callable[..., Any], timeout: float) -> None:
+    def __init__(
+        self, function: Callable[..., Any], timeout: float, warmup: Sequence[tuple] = ()
+    ) -> None:
+        for args in warmup:
+            function(*args)
         self.function = function
         self.timeout = timeout
         self._process: Any = None

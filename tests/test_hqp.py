@@ -98,8 +98,9 @@ Outcome = tuple[str, np.ndarray]  # (status, residuals (levels, 2)); NaN residua
 
 @pytest.fixture(scope="module")
 def guard() -> Iterator[Guarded]:
-    """``hqp.solve`` in a worker process, with ``TIMEOUT``."""
-    with Guarded(hqp.solve, TIMEOUT) as g:
+    """``hqp.solve`` in a worker process, with ``TIMEOUT``, every back-end warmed up."""
+    levels = [Level(C=np.eye(2), lower=[1.0, -INF], upper=[2.0, 0.0]), Level(np.eye(2), [0.0, 3.0])]
+    with Guarded(hqp.solve, TIMEOUT, [(levels, backend) for backend in BACKENDS]) as g:
         yield g
 
 
