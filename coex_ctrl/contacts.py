@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coex_ctrl.kinematics import Kinematics
-from coex_ctrl.spatial import skew
 
 __all__ = ["FlatFootContact"]
 
@@ -89,8 +88,9 @@ class FlatFootContact:
     def force_jacobian(self, kin: Kinematics) -> np.ndarray:
         """(12, nv) stacked corner Jacobians (world, linear): generalized force is ``Jᵀ f``."""
         R, J = kin.rot[self.frame], kin.J[self.frame]
-        rows = [J[:3] - skew(R @ c) @ J[3:] for c in self.corners]
-        return np.vstack(rows)
+        # J_lin - s(R c) J_ang, column by column J_lin + J_ang × (R c), for the 4 corners
+        rows = J[:3].T + np.cross(J[3:].T, (self.corners @ R.T)[:, None, :])
+        return rows.transpose(0, 2, 1).reshape(12, -1)
 
     def force_constraints(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(C, lower, upper)`` on the 12 corner forces: pyramid and normal bounds.
@@ -105,6 +105,6 @@ class FlatFootContact:
         C = np.zeros((20, 12))
         for i in range(4):
             C[5 * i : 5 * i + 5, 3 * i : 3 * i + 3] = block
-        lower = np.tile([-np.inf] * 4 + [self.f_min * self.weight], 4)
-        upper = np.tile([0.0] * 4 + [self.f_max * self.weight], 4)
+        lower, upper = np.full(20, -np.inf), np.zeros(20)
+        lower[4::5], upper[4::5] = self.f_min * self.weight, self.f_max * self.weight
         return C, lower, upper

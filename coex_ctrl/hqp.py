@@ -193,34 +193,44 @@ def _violation(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarra
     return np.maximum(0.0, np.maximum(lower - y, y - upper))
 
 
-def _residuals(parts: list, x: np.ndarray) -> tuple[list[LevelResidual], list[np.ndarray]]:
-    residuals, active = [], []
-    for A, b, C, lower, upper in parts:
-        eq = float(np.linalg.norm(A @ x - b)) if len(b) else 0.0
-        viol = _violation(C, lower, upper, x)
-        y = C @ x
-        tol = 1e-9 * (1.0 + np.abs(y))
-        active.append(np.flatnonzero((np.abs(y - lower) <= tol) | (np.abs(y - upper) <= tol)))
-        residuals.append(LevelResidual(eq, float(viol.max()) if len(viol) else 0.0))
-    return residuals, active
+@njit(cache=True)
+def _residual(
+    A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray
+) -> tuple[float, float, np.ndarray]:
+    """A level at ``x``: ``‖A x - b‖``, its largest inequality violation, and its
+    inequality rows at a bound (within 1e-9, relative)."""
+    eq = np.linalg.norm(A @ x - b) if len(b) else 0.0
+    viol = _violation(C, lower, upper, x)
+    y = C @ x
+    tol = 1e-9 * (1.0 + np.abs(y))
+    active = np.flatnonzero((np.abs(y - lower) <= tol) | (np.abs(y - upper) <= tol))
+    return eq, viol.max() if len(viol) else 0.0, active
 
 
-def _normalized(parts: list) -> list:
-    """Rows scaled to unit length; zero rows (constants) dropped."""
-    out = []
-    for A, b, C, lower, upper in parts:
-        na, nc = np.linalg.norm(A, axis=1), np.linalg.norm(C, axis=1)
-        ka, kc = na > ROW_TOL, nc > ROW_TOL
-        out.append(
-            (
-                A[ka] / na[ka, None],
-                b[ka] / na[ka],
-                C[kc] / nc[kc, None],
-                lower[kc] / nc[kc],
-                upper[kc] / nc[kc],
-            )
-        )
-    return out
+@njit(cache=True)
+def _unit_rows(
+    A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A level's rows scaled to unit length; zero rows (constants) dropped."""
+    na, nc = np.sqrt((A * A).sum(axis=1)), np.sqrt((C * C).sum(axis=1))
+    ka, kc = np.flatnonzero(na > ROW_TOL), np.flatnonzero(nc > ROW_TOL)
+    na, nc = na[ka], nc[kc]
+    return (
+        A[ka] / na.reshape(-1, 1),
+        b[ka] / na,
+        C[kc] / nc.reshape(-1, 1),
+        lower[kc] / nc,
+        upper[kc] / nc,
+    )
+
+
+@njit(cache=True)
+def _well_formed(
+    A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> bool:
+    """A, b and C finite, the bounds not NaN."""
+    finite = np.all(np.isfinite(A)) and np.all(np.isfinite(b)) and np.all(np.isfinite(C))
+    return finite and not np.any(np.isnan(lower)) and not np.any(np.isnan(upper))
 
 
 def _without_fixed_rows(parts: list, n: int) -> list:
@@ -496,15 +506,14 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     if n is None:
         raise ValueError("no level has a matrix: the number of variables is unknown")
     parts = [level.parts(n) for level in levels]
-    for level, (A, b, C, lower, upper) in zip(levels, parts, strict=True):
-        finite = np.isfinite(A).all() and np.isfinite(b).all() and np.isfinite(C).all()
-        if not finite or np.isnan(lower).any() or np.isnan(upper).any():
+    for level, level_parts in zip(levels, parts, strict=True):
+        if not _well_formed(*level_parts):
             raise ValueError(f"level {level.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
     t0 = time.perf_counter()
     try:
-        unit = _normalized(parts)
+        unit = [_unit_rows(*level_parts) for level_parts in parts]
         if solver == "daqp":
             x, status = _solve_daqp_native(unit, n)
         else:
@@ -513,5 +522,6 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     except (ValueError, np.linalg.LinAlgError, qpsolvers.SolverError) as err:
         x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
     elapsed = time.perf_counter() - t0
-    residuals, active = _residuals(parts, x)
-    return HQPResult(x, residuals, status, elapsed, solver, active)
+    at_x = [_residual(*level_parts, x) for level_parts in parts]
+    residuals = [LevelResidual(float(eq), float(ineq)) for eq, ineq, _ in at_x]
+    return HQPResult(x, residuals, status, elapsed, solver, [active for *_, active in at_x])

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from coex_ctrl import dynamics, hqp, kinematics
 from coex_ctrl.contacts import FlatFootContact
@@ -97,6 +98,7 @@ class WBCResult:
     h: np.ndarray
 
 
+@njit(cache=True)
 def consistent_rhs(J: np.ndarray, b: np.ndarray, rank_tol: float = hqp.RANK_TOL) -> np.ndarray:
     """``b`` projected onto the range of ``J`` (singular values above ``rank_tol`` times
     the largest).
@@ -109,7 +111,7 @@ def consistent_rhs(J: np.ndarray, b: np.ndarray, rank_tol: float = hqp.RANK_TOL)
     accelerations.
     """
     U, s, _ = np.linalg.svd(J, full_matrices=False)
-    U = U[:, s > rank_tol * s[0]]
+    U = np.ascontiguousarray(U[:, : int(np.sum(s > rank_tol * s[0]))])
     return U @ (U.T @ b)
 
 
