@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coex_ctrl.kinematics import Kinematics
+from coex_ctrl.spatial import skew
 
 __all__ = ["FlatFootContact"]
 
@@ -88,9 +89,8 @@ class FlatFootContact:
     def force_jacobian(self, kin: Kinematics) -> np.ndarray:
         """(12, nv) stacked corner Jacobians (world, linear): generalized force is ``Jᵀ f``."""
         R, J = kin.rot[self.frame], kin.J[self.frame]
-        # J_lin - s(R c) J_ang, column by column J_lin + J_ang × (R c), for the 4 corners
-        rows = J[:3].T + np.cross(J[3:].T, (self.corners @ R.T)[:, None, :])
-        return rows.transpose(0, 2, 1).reshape(12, -1)
+        rows = [J[:3] - skew(R @ c) @ J[3:] for c in self.corners]
+        return np.vstack(rows)
 
     def force_constraints(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(C, lower, upper)`` on the 12 corner forces: pyramid and normal bounds.

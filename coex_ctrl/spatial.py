@@ -14,6 +14,7 @@ transform with ``X^* = X^{-T}``; a force in B coordinates maps back to A with ``
 The operators the recursions call (``skew`` to ``crf``) are compiled by numba
 (``njit``), so that the compiled recursions of :mod:`coex_ctrl.kinematics` and
 :mod:`coex_ctrl.dynamics` can call them; from Python they are called as they read.
+``rotation_log``, which the pose tasks call every tick, is compiled too.
 """
 
 from __future__ import annotations
@@ -74,12 +75,13 @@ def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     )
 
 
+@njit(cache=True)
 def rotation_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector ``θ u`` (rad) of a rotation matrix: ``rotation_about(u, θ) == R``.
 
     Accurate near 0 and near π (where the axis is taken from the symmetric part).
     """
-    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    cos = min(max((np.trace(R) - 1.0) / 2.0, -1.0), 1.0)
     angle = np.arccos(cos)
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     if angle < 1e-6:
