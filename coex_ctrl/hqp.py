@@ -21,9 +21,11 @@ Two back-ends, chosen by name in :func:`solve`:
   higher levels fixed, ``x = x* + Z z``: their equality rows and their violated
   inequality rows (the optimal violations are unique, so those rows' values are fixed).
   Their other inequality rows stay as constraints, relaxed by any violation below
-  ``FIX_TOL``. DAQP solves a level's QP in the basis of the level's singular vectors,
+  ``FIX_TOL``. A level's QP is posed in the basis of the level's singular vectors,
   where the Hessian is diagonal: DAQP's semi-proximal iterations then act on its zero
-  entries only (the freedom the level leaves), within the one call.
+  entries only (the freedom the level leaves), within the one call. The levels' linear
+  algebra (SVDs, null spaces, the rows held from above) is compiled by numba (``njit``,
+  cached on disk after the first call); the QPs are the solvers' own.
 
 A failed solve never raises: the result carries ``status`` and the best ``x`` found
 (NaN if none).
@@ -76,10 +78,22 @@ _TIGHT = {
 # level's round-off lets the iterations reach, 1e-6. Then the retries (see _qp).
 _DAQP_SETTINGS = (
     {"primal_tol": 1e-9, "eta_prox": 1e-13, "iter_limit": 1000},
-    {"primal_tol": 1e-9, "eta_prox": 1e-12},
-    {"primal_tol": 1e-7, "eta_prox": 1e-12},
-    {"primal_tol": 1e-7, "eta_prox": 1e-12, "eps_prox": 1e-6},
+    {"primal_tol": 1e-9, "eta_prox": 1e-12, "iter_limit": 5000},
+    {"primal_tol": 1e-7, "eta_prox": 1e-12, "iter_limit": 5000},
+    {"primal_tol": 1e-7, "eta_prox": 1e-12, "eps_prox": 1e-6, "iter_limit": 5000},
 )
+# The outer proximal loop's strictly convex QPs (see _proximal_qp), with the same retries.
+_DAQP_CONVEX_SETTINGS = (
+    {"primal_tol": 1e-9},
+    {"primal_tol": 1e-7},
+    {"primal_tol": 1e-7, "eps_prox": 1e-6},
+)
+_DAQP_ITERATION_LIMIT = -4  # DAQP's exit flag
+PROX_RHO = 1e-6  # first proximal weight of the outer loop (relative to unit rows)
+PROX_RHO_MIN = 1e-9  # its smallest
+PROX_ITERATIONS = 30
+PROX_TOL = 1e-12  # relative step at which the outer loop has converged
+PROX_FLOOR = 1e-7  # relative step below which a step that no longer halves is QP noise
 
 
 @dataclass(frozen=True)
@@ -207,21 +221,14 @@ def _residual(
     return eq, viol.max() if len(viol) else 0.0, active
 
 
-@njit(cache=True)
 def _unit_rows(
     A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A level's rows scaled to unit length; zero rows (constants) dropped."""
-    na, nc = np.sqrt((A * A).sum(axis=1)), np.sqrt((C * C).sum(axis=1))
-    ka, kc = np.flatnonzero(na > ROW_TOL), np.flatnonzero(nc > ROW_TOL)
+    na, nc = np.linalg.norm(A, axis=1), np.linalg.norm(C, axis=1)
+    ka, kc = na > ROW_TOL, nc > ROW_TOL
     na, nc = na[ka], nc[kc]
-    return (
-        A[ka] / na.reshape(-1, 1),
-        b[ka] / na,
-        C[kc] / nc.reshape(-1, 1),
-        lower[kc] / nc,
-        upper[kc] / nc,
-    )
+    return A[ka] / na[:, None], b[ka] / na, C[kc] / nc[:, None], lower[kc] / nc, upper[kc] / nc
 
 
 @njit(cache=True)
@@ -342,8 +349,8 @@ def _level_qp(
     ``A Z`` and, when that step breaks an inequality (by more than HOLD_TOL) and the
     level has something to choose, the level's QP in the variables (y, w),
     ``z = V y``: the diagonal of its Hessian, its linear term, and its rows
-    ``G (y, w) <= h``, the first ``len(h_own)`` the level's own (``h_own``), the others
-    the held rows (``h_held``); otherwise V is empty.
+    ``G (y, w) <= h``, the first ``len(h_own)`` the level's own, the others the held
+    rows (``h_hz``, relative to ``x``); otherwise V is empty.
     """
     r, m = Z.shape[1], len(lower)
     AZ = A @ Z
@@ -409,23 +416,68 @@ def _fix_level(
     return Z, np.vstack((G_held, G_new)), np.concatenate((h_held, h_new))
 
 
+def _daqp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, attempts: tuple):
+    """DAQP on ``argmin ½ yᵀ P y + qᵀ y`` s.t. ``G y <= h`` with each of ``attempts`` (its
+    settings) in turn until one solves it; None if none does (or if one after the first
+    stops at its iteration limit)."""
+    lower, sense = np.full(len(h), -INF), np.zeros(len(h), dtype=np.int32)
+    for k, settings in enumerate(attempts):
+        x, _, exitflag, _ = daqp.solve(P, q, G, np.minimum(h, INF), lower, sense, **settings)
+        if exitflag in (1, 2) and np.all(np.isfinite(x)):
+            return np.asarray(x, dtype=float)
+        if exitflag == _DAQP_ITERATION_LIMIT and k > 0:
+            break  # past the first (tightest) attempt, looser primal tolerances do not help
+    return None
+
+
+def _proximal_qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    """A minimiser of a convex QP with a diagonal Hessian ``P``, by an outer proximal loop.
+
+    Proximal point iterations on the variables u where P is zero, ``y+ = argmin ½ yᵀ P y
+    + qᵀ y + ½ ρ ‖u - u_j‖²``, each a strictly convex QP, converge to a minimiser at a
+    rate ρ / (κ + ρ) per iteration, κ the curvature the constraints give the cost along
+    u. Where the steps stop halving, ρ is divided by 10 (down to PROX_RHO_MIN); a step
+    that no longer halves below PROX_FLOOR is the QPs' own round-off and ends the loop,
+    and after PROX_ITERATIONS the last iterate is returned.
+    """
+    flat = np.flatnonzero(np.diag(P) == 0.0)
+    rho, y, last = PROX_RHO, np.zeros(len(q)), np.inf
+    for _ in range(PROX_ITERATIONS):
+        P_rho = P.copy()
+        P_rho[flat, flat] += rho
+        q_rho = q.copy()
+        q_rho[flat] -= rho * y[flat]
+        solution = _daqp(P_rho, q_rho, G, h, _DAQP_CONVEX_SETTINGS)
+        if solution is None:
+            return None
+        step = float(np.linalg.norm(solution[flat] - y[flat]))
+        y = solution
+        size = 1.0 + float(np.linalg.norm(y[flat]))
+        if step <= PROX_TOL * size or (step > 0.5 * last and step <= PROX_FLOOR * size):
+            break  # converged, or down to the QPs' own accuracy
+        if step > 0.5 * last:
+            rho = max(0.1 * rho, PROX_RHO_MIN)  # slow: the flat directions' pull is weak
+        last = step
+    return y
+
+
 def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str):
     """``argmin ½ yᵀ P y + qᵀ y`` subject to ``G y <= h`` (None if not found).
 
     DAQP is called directly (the QPs are small and many: qpsolvers' conversions cost
-    as much as DAQP's own solve here); the other solvers through qpsolvers.
+    as much as DAQP's own solve here), with its own proximal iterations on P's zero
+    diagonal entries; the proximal tolerance first, then, at a degenerate vertex (more
+    active rows than free variables) where the held rows' accumulated round-off can
+    exceed the tight primal tolerance, looser, then with proximal iterations on every
+    variable. On the rare level where none of these converges (a flat, degenerate
+    optimum: DAQP at its iteration limit), the outer proximal loop of
+    :func:`_proximal_qp`. The other solvers through qpsolvers.
     """
     if solver == "daqp":
-        lower, sense = np.full(len(h), -INF), np.zeros(len(h), dtype=np.int32)
-        for settings in _DAQP_SETTINGS:
-            # The proximal iterations' tolerance first; at a degenerate vertex (more active
-            # rows than free variables) the held rows' accumulated round-off can exceed the
-            # tight primal tolerance: retry looser, then with proximal iterations on every
-            # variable.
-            x, _, exitflag, _ = daqp.solve(P, q, G, np.minimum(h, INF), lower, sense, **settings)
-            if exitflag in (1, 2) and np.all(np.isfinite(x)):
-                return np.asarray(x, dtype=float)
-        return None
+        y = _daqp(P, q, G, h, _DAQP_SETTINGS)
+        if y is None and np.any(np.diag(P) == 0.0):
+            y = _proximal_qp(P, q, G, h)
+        return y
     problem = qpsolvers.Problem(P, q, G if len(h) else None, h if len(h) else None)
     solution = qpsolvers.solve_problem(problem, solver=solver, **_TIGHT[solver])
     return solution.x if _found(solution) else None
