@@ -94,6 +94,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             clearance=g.clearance,
             swing_horizontal_end=g.horizontal_end,
             swing_ramp=g.swing_ramp or None,
+            swing_aim=g.aim_touchdown,
             step_adjustment_limit=g.step_adjustment,
             **stack,
         )

@@ -98,6 +98,11 @@ class GaitSection:
         0.0,
         0.25,
     )
+    aim_touchdown: bool = _f(
+        False,
+        "walking: stretch the swing's horizontal travel to be over the footprint where the"
+        " swing path meets the ground",
+    )
     step_adjustment: float = _f(
         0.0, "walking: largest DCM step adjustment of a footprint along x, m (0: off)", 0.0, 0.3
     )

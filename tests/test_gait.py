@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 from scipy.spatial import Delaunay
 
 from coex_ctrl.gait import (
@@ -256,6 +257,43 @@ def test_swing_with_trapezoidal_acceleration():
     assert np.allclose(swing(1.33)[0], p1) and not swing(1.33)[1].any()
     with pytest.raises(ValueError, match=r"horizontal_ramp must be in \(0, 0.25\], got 0.3"):
         swing_trajectory(p0, p1, 1.0, 1.33, horizontal_ramp=0.3)
+
+
+@pytest.mark.parametrize("ramp", [None, 0.05])
+def test_swing_aimed_at_the_ground_is_over_its_footprint_when_it_gets_there(ramp):
+    """With the ground 5 mm above the path's end, the unaimed foot comes down through the
+    ground short of its footprint (the quintic's 4 %, 15.6 mm of 0.386 m); aimed, it is
+    over the footprint there (to 1e-9 m), with the same height path, the travel stretched
+    along the step and the peak horizontal acceleration higher by that stretch;
+    derivatives still match finite differences. A path that never comes down through the
+    ground (its end above it) is not stretched."""
+    p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
+    kwargs = {"clearance": 0.025, "horizontal_ramp": ramp}
+    aimed = swing_trajectory(p0, p1, 1.0, 1.33, ground=0.0, **kwargs)
+    plain = swing_trajectory(p0, p1, 1.0, 1.33, **kwargs)
+    times = np.linspace(1.001, 1.329, 329)
+    z = np.array([aimed(t)[0][2] for t in times])
+    assert np.allclose(z, [plain(t)[0][2] for t in times], atol=1e-15)
+    k = int(np.flatnonzero((z[:-1] > 0.0) & (z[1:] <= 0.0))[0])
+    t_ground = brentq(lambda t: aimed(t)[0][2], times[k], times[k + 1], xtol=1e-14)
+    assert aimed(t_ground)[0][:2] == pytest.approx(p1[:2], abs=1e-9)
+    short = p1[0] - plain(t_ground)[0][0]
+    if ramp is None:
+        assert short == pytest.approx(0.0156, abs=5e-4)
+    stretch = (aimed(1.33)[0][0] - p0[0]) / (p1[0] - p0[0])
+    assert stretch == pytest.approx(p1[0] / (p1[0] - short), rel=1e-9)
+    assert aimed(1.33)[0][1:] == pytest.approx(p1[1:]) and not aimed(1.33)[1].any()
+    peaks = [max(abs(f(t)[2][0]) for t in times) for f in (aimed, plain)]
+    assert peaks[0] / peaks[1] == pytest.approx(stretch, rel=1e-9)
+    h = 1e-6
+    for t in np.linspace(1.01, 1.32, 7):
+        pos, vel, acc = aimed(t)
+        assert np.allclose((aimed(t + h)[0] - aimed(t - h)[0]) / (2 * h), vel, atol=1e-6)
+        assert np.allclose((aimed(t + h)[1] - aimed(t - h)[1]) / (2 * h), acc, atol=1e-4)
+    above = swing_trajectory(p0, p1 + [0.0, 0.0, 0.01], 1.0, 1.33, ground=0.0, **kwargs)
+    unaimed = swing_trajectory(p0, p1 + [0.0, 0.0, 0.01], 1.0, 1.33, **kwargs)
+    for t in times:
+        assert np.array_equal(above(t)[0], unaimed(t)[0])
 
 
 @pytest.mark.parametrize(

@@ -191,6 +191,7 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert controller.config.step_adjustment_limit == walk.gait.step_adjustment == 0.0
     assert controller.config.swing_horizontal_end == walk.gait.horizontal_end
     assert controller.config.swing_ramp == (walk.gait.swing_ramp or None)
+    assert controller.config.swing_aim == walk.gait.aim_touchdown
 
 
 def test_paper_run_writes_its_metrics(tmp_path) -> None:

@@ -19,6 +19,14 @@ With the normalised time ``s = (t - t0) / (t1 - t0)``:
 * height: ``z = z0 + q(s) (z1 - z0) + h 64 s^3 (1 - s)^3`` with the quintic
   ``q(s) = 10 s^3 - 15 s^4 + 6 s^5`` and the clearance ``h``; the bump has zero velocity
   and acceleration at both ends and its peak ``h`` at mid-swing.
+* aimed at the ground (``ground`` given, above ``z1``: a path that ends below the ground
+  so that the sole lands by ``t1``): the height path comes down through the ground at
+  ``s_g < 1``, where the horizontal profile has covered only ``g(s_g)`` of the travel, and
+  a sole that lands there lands short (5 % of the travel for ``h`` = 25 mm and ``z1``
+  5 mm below the ground). The horizontal travel is then stretched to
+  ``(p1 - p0) / g(s_g)``: the foot is over its footprint when its height path reaches the
+  ground, for a peak horizontal acceleration ``1 / g(s_g)`` times higher (where
+  ``horizontal_end`` = ``s_g`` would finish the travel there at rest, at ``1 / s_g²``).
 
 Outside [t0, t1] the foot rests at the nearer endpoint (zero velocity and acceleration).
 """
@@ -28,6 +36,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from scipy.optimize import brentq
 
 __all__ = ["minimum_jerk", "swing_trajectory", "trapezoidal_acceleration"]
 
@@ -90,6 +99,7 @@ def swing_trajectory(
     clearance: float = 0.05,
     horizontal_end: float = 1.0,
     horizontal_ramp: float | None = None,
+    ground: float | None = None,
 ) -> Callable[[float], SwingSample]:
     """Swing-foot trajectory from ``p0`` at ``t0`` to ``p1`` at ``t1``.
 
@@ -102,10 +112,14 @@ def swing_trajectory(
             horizontal acceleration ``1 / horizontal_end²`` times higher.
         horizontal_ramp: None for the quintic horizontal profile, or the ramp fraction of
             a trapezoidal acceleration (:func:`trapezoidal_acceleration`).
+        ground: None, or the height of the ground, m: with ``p1`` below it, the
+            horizontal travel is stretched so that the foot is over ``p1`` where its
+            height path comes down through the ground (module docstring).
 
     Returns:
         A function of the time t (s) giving the foot's (3,) position (m), velocity (m/s) and
-        acceleration (m/s^2), clamped outside [t0, t1].
+        acceleration (m/s^2), clamped outside [t0, t1] (at ``p1``, or past it along the
+        stretched horizontal travel when aimed at the ground).
     """
     p0 = np.asarray(p0, dtype=float)
     p1 = np.asarray(p1, dtype=float)
@@ -124,10 +138,20 @@ def swing_trajectory(
     up = np.array([0.0, 0.0, 1.0])
     horizontal = np.array([1.0, 1.0, 0.0])
 
+    def height(s: float) -> float:
+        return p0[2] + minimum_jerk(s)[0] * delta[2] + 64.0 * clearance * (s * (1.0 - s)) ** 3
+
+    end = p1
+    if ground is not None and height(0.5) > ground > p1[2]:
+        # The height path falls monotonically through the ground on (1/2, 1).
+        s_ground = brentq(lambda s: height(s) - ground, 0.5, 1.0, xtol=1e-12)
+        delta = delta * (up + horizontal / along(min(s_ground / horizontal_end, 1.0))[0])
+        end = p0 + delta
+
     def sample(t: float) -> SwingSample:
         """Position (m), velocity (m/s) and acceleration (m/s^2) of the foot at ``t`` (s)."""
         if t <= t0 or t >= t1:
-            return (p0 if t <= t0 else p1).copy(), np.zeros(3), np.zeros(3)
+            return (p0 if t <= t0 else end).copy(), np.zeros(3), np.zeros(3)
         s = (t - t0) / duration
         q, dq, ddq = minimum_jerk(s)
         qh, dqh, ddqh = along(min(s / horizontal_end, 1.0))
