@@ -8,9 +8,11 @@ awaited):
    ``ramp_time`` before the plan's liftoff (a sole being released keeps its bounded forces
    but leaves the physics level's stance rows, see :mod:`coex_ctrl.contacts`), then the
    swing task takes it. The foot comes back at touchdown, detected by its sensor once half
-   of the swing has passed (early touchdown: the swing ends there) or, at the planned time
-   without contact, after the foot keeps descending at ``descent_speed`` for at most
-   ``max_delay`` (late touchdown: the plan waits). A stance sole that its sensor sees off
+   of the swing has passed and the sole is within ``touchdown_radius`` of its footprint
+   (early touchdown: the swing ends there; a contact further away is a scuff, and the
+   swing goes on), or, at the planned time without contact, after the foot keeps
+   descending at ``descent_speed`` for at most ``max_delay`` (late touchdown: the plan
+   waits; a contact then counts wherever it is). A stance sole that its sensor sees off
    the ground for ``sensor_ticks`` ticks (a touchdown that rolled the robot onto the new
    foot) is released too, brought back down with its roll levelled, and taken back when
    it touches again; it keeps its horizontal place meanwhile (left free, the sole of a
@@ -28,10 +30,11 @@ awaited):
    left free in double support, :func:`coex_ctrl.wbc.stance_rows`):
 
    1. feet: the swing sole's x, y, z and pitch (its yaw is the stance foot's: no hip
-      yaw), a released sole's motion damped out, a lost one brought down;
-   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC), x, y and z, and the torso's
-      pitch upright: in single support pelvis roll about the stance hip A/A moves the CoM
-      sideways, in double support the roll the soles' spacing slack allows;
+      yaw), a released sole's motion damped out, a lost one brought down; in single
+      support the torso's pitch upright too;
+   2. CoM (ZIF, BAC) or centroidal momentum rate (CMC), x, y and z, with the torso's
+      pitch in double support: in single support pelvis roll about the stance hip A/A
+      moves the CoM sideways, in double support the roll the soles' spacing slack allows;
    3. sole roll, level, of the swing sole and of a lost one: above the CoM (or with the
       swing y below it) it left the CoM's lateral acceleration out of reach (measured on
       the QP of a walking tick: any frontal-plane row of the swing leg at the feet level
@@ -144,6 +147,11 @@ class WalkingConfig:
             adjustment, m (0: the plan's footprints; see ``_adjust_footsteps``). With
             0.08, 67 of the paper's 72 walks stand (61 without), on steps shortened by
             a phase-locked DCM lag: README, walking.
+        touchdown_radius: how close to its footprint (horizontally, m) a swing sole must
+            be for a contact before the planned touchdown to end the swing; further away
+            it is a scuff and the swing goes on (on the 36 free paper walks, a scuff at
+            mid-swing 0.19 m short of the footprint had ended BAC wearer 3's step there,
+            and the walk fell a few such steps later: README, walking).
         sensor_ticks: consecutive ticks a foot sensor must contradict a stance contact
             before it is released (or taken back).
         sole_damping: velocity damping of the stance-sole rows, 1/s (see WholeBodyQP).
@@ -159,7 +167,7 @@ class WalkingConfig:
     clearance: float = 0.025
     swing_horizontal_end: float = 1.0
     swing_ramp: float | None = None
-    swing_aim: bool = False
+    swing_aim: bool = True
     kp_swing: float = 400.0
     kd_swing: float = 40.0
     kp_com: float = 100.0
@@ -174,6 +182,7 @@ class WalkingConfig:
     descent_speed: float = 0.2
     touchdown_depth: float = 0.005
     step_adjustment_limit: float = 0.0
+    touchdown_radius: float = 0.06
     sensor_ticks: int = 2
     sole_damping: float = 20.0
     max_delay: float = 0.15
@@ -397,7 +406,9 @@ class WalkingController:
             if late and not state.feet[sole].contact and waited < cfg.max_delay - 1e-12:
                 self.delay += cfg.dt  # the plan waits for the foot
                 tau = t - self.delay
-            if (half and state.feet[sole].contact) or (late and waited >= cfg.max_delay):
+            near = np.linalg.norm(kin.pos[sole][:2] - step.position) <= cfg.touchdown_radius
+            landed = state.feet[sole].contact and (late or (half and near))
+            if landed or (late and waited >= cfg.max_delay):
                 self.contacts[sole].ramp_to(1.0)
                 self.landed[self.step_index] = kin.pos[sole].copy()
                 self.landing_error = float(np.linalg.norm(kin.pos[sole][:2] - step.position))
@@ -484,6 +495,7 @@ class WalkingController:
             self.swing.velocity = np.concatenate((vel, np.zeros(3)))
             self.swing.acceleration = np.concatenate((acc, np.zeros(3)))
             feet.append(self.swing)
+            feet.append(self.torso_pitch)  # in single support, above the CoM (docstring)
         if feet:
             levels.append(TaskLevel("feet", feet))
         com_ref = np.array([*self.servo[0], self.com_height])
@@ -508,7 +520,9 @@ class WalkingController:
         )
         centroidal = self.feedback.update(signals)
         com_level, *below_com = centroidal.levels
-        levels.append(replace(com_level, tasks=[*com_level.tasks, self.torso_pitch]))
+        if self.swinging is None:
+            com_level = replace(com_level, tasks=[*com_level.tasks, self.torso_pitch])
+        levels.append(com_level)
         levels += below_com
         if rolls:
             levels.append(TaskLevel("sole_roll", rolls))

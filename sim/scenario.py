@@ -99,7 +99,7 @@ class GaitSection:
         0.25,
     )
     aim_touchdown: bool = _f(
-        False,
+        True,
         "walking: stretch the swing's horizontal travel to be over the footprint where the"
         " swing path meets the ground",
     )

@@ -156,6 +156,42 @@ def test_step_adjustment_moves_the_plan_by_the_grown_dcm_error() -> None:
     assert controller.plan_offset == pytest.approx(shift + 0.05)
 
 
+@pytest.mark.parametrize(
+    ("when", "offset", "lands"),
+    [
+        ("mid", 0.05, True),  # early touchdown near the footprint: the swing ends
+        ("mid", 0.07, False),  # a scuff further than touchdown_radius: the swing goes on
+        ("quarter", 0.0, False),  # before half the swing no contact counts
+        ("late", 0.15, True),  # after the planned touchdown a contact counts anywhere
+    ],
+)
+def test_touchdown_needs_the_sole_near_its_footprint(when: str, offset: float, lands: bool):
+    """A sensed contact in the swing's second half ends the swing only within
+    ``touchdown_radius`` (0.06 m) of the footprint; after the planned touchdown, anywhere."""
+    from coex_ctrl import kinematics
+    from coex_ctrl.interface import FootSensor
+
+    model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
+    q = standing_pose(model, KNEE)
+    controller = WalkingController(model, q[7:], WalkingConfig(gait=GAIT))
+    kin = kinematics.compute(model, q, np.zeros(model.nv), list(controller.wbc.frames))
+    controller._start(kin)
+    step = controller.plan.steps[0]
+    sole = {"left": "l_sole", "right": "r_sole"}[step.side]
+    controller.contacts[sole].ramp_to(0.0)
+    controller.contacts[sole].weight = 0.0
+    controller.swinging = step.side
+    fraction = {"quarter": 0.25, "mid": 0.6, "late": 1.05}[when]
+    t = step.t_liftoff + fraction * (step.t_touchdown - step.t_liftoff)
+    kin.pos[sole] = np.array([*(step.position + [-offset, 0.0]), kin.pos[sole][2]])
+    touching = FootSensor(np.zeros(6), np.zeros(2), True)
+    state = SimpleNamespace(feet={"l_sole": touching, "r_sole": touching})
+    controller._update_phase(t, state, kin)
+    assert (controller.swinging is None) == lands
+    assert controller.step_index == (1 if lands else 0)
+    assert controller.contacts[sole].target == (1.0 if lands else 0.0)
+
+
 def test_walking_refuses_native_daqp() -> None:
     model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
     with pytest.raises(ValueError, match="damped"):
