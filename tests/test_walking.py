@@ -277,6 +277,29 @@ def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path) ->
     assert abs(progress - planned) <= 0.1 * planned, (progress, planned)
 
 
+def test_free_paper_walk_lands_within_a_centimetre(tmp_path) -> None:
+    """scenarios/paper_free.toml for 8 s (0.193 m steps), ZIF, wearer 8, the nominal
+    wearer's model: no fall, and every touchdown within 1 cm of its footprint (the
+    swing aimed at the ground: 0.7 to 4.2 mm; without it 9 to 19 mm short)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from sim.experiment import run_scenario
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parent.parent / "scenarios/paper_free.toml")
+    scenario = scenario.replace(
+        wearer=8, duration=8.0, controller=replace(scenario.controller, name="zif")
+    )
+    result, _, _ = run_scenario(scenario, tmp_path / "walk", rrd=False)
+    assert not result.outcome.fell, result.outcome.fall_reason
+    d = result.trace.diagnostics
+    touchdowns = np.flatnonzero(np.diff(d["steps_done"]) > 0) + 1
+    assert len(touchdowns) >= 8
+    errors = d["landing_error"][touchdowns]
+    assert np.all(errors <= 0.01), errors
+
+
 @pytest.mark.parametrize("wearer", [2, 12], ids=["light", "heavy"])
 @pytest.mark.parametrize("controller", ["zif", "bac", "cmc"])
 def test_quiet_stance_keeps_the_zmp_off_the_sole_edges(controller: str, wearer: int) -> None:
