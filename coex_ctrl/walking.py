@@ -23,7 +23,9 @@ awaited):
    its single-support ZMP ``zmp_inset`` inside the sole centre lines, and the CoM of the
    Kajita 2003 preview servo stepped online from it (:mod:`coex_ctrl.gait.preview`), both
    axes; the swing foot follows a quintic path (:mod:`coex_ctrl.gait.swing`) from where it
-   really lifted off to its footprint, 5 mm below the ground.
+   really lifted off to its footprint, 5 mm below the ground, its horizontal travel
+   stretched so that the foot is over the footprint where the path meets the ground
+   (``swing_aim``: the sole lands there, early; unaimed, 9 to 19 mm short).
 3. **Feedback** (:mod:`coex_ctrl.feedback`): ZIF, BAC or CMC turns the references and the
    measured ZMP, CoM and momentum into the CoM task's reference or momentum-rate tasks.
 4. **Stack** (level 0 is physics, :mod:`coex_ctrl.wbc`, with the soles' sideways spacing
@@ -63,6 +65,15 @@ could not give, without bound: the pelvis pitched by 20 to 30° within the first
 the paper's free walk, and none of the 36 free walks lasted 20 s. In the CoM level the
 least squares of the level's normalised rows trades the two (README, walking: 0 of 12
 free walks stand with the pitch below, 5 of 12 with it in the CoM level, the rest equal).
+In single support the pitch moves up, into the feet level: there the stance hip F/E
+motor, which holds the upper body, also reacts the swing leg's acceleration, and where it
+saturated (200 N m, in the swing's first third) the CoM level, the pitch in it, let the
+pelvis pitch:
+forwards by 5 to 6° within 0.1 s after the liftoffs at 10.85 and 12.05 s, from 2 to 12°
+over 3 s and to 33° before the fall at 13.7 s (ZIF, wearer 12, the free paper walk). With
+the swing foot, the pitch gives only what the swing takes, and the CoM level the rest
+(README, walking: with the aimed swing and the touchdown radius, 34 of the 36 free paper
+walks stand, 24 with neither of the three changes).
 
 **Bent knees.** The walking scenarios start from a stance with the knees bent by 0.4 rad
 (``[stance] knee``): the pelvis roll of the sway raises one hip by ``h sin φ`` (15 mm at
