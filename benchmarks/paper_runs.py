@@ -105,14 +105,42 @@ def main() -> None:
             f"{_fmt(r['inside'], '.3f')} | {_fmt(r['landing'], '.4f')} | "
             f"{r['distance']:.2f} / {r['planned']:.2f} |"
         )
-    print("\n| walk | controller | runs without a fall | mean fall time s |")
-    print("|---|---|---|---|")
-    for walk in args.walks:
-        for controller in args.controllers:
+    print()
+    summary(rows, args.walks, args.controllers)
+
+
+def summary(rows: list[dict], walks: list[str], controllers: list[str]) -> None:
+    """Per walk and controller: runs without a fall, the mean fall time, the paper's
+    scores (mean ± SD over the wearers, a fallen run scored up to its fall), the lowest
+    share of ZMP samples inside the support polygon, and the standing runs' largest
+    landing errors (median and largest over the runs)."""
+    print(
+        "| walk | controller | runs without a fall | mean fall time s | x_ZMP p2p m "
+        "| y_ZMP p2p m | pitch rate p2p rad/s | ZMP inside, lowest "
+        "| landing error, median / largest of the standing runs mm |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for walk in walks:
+        for controller in controllers:
             group = [r for r in rows if r["walk"] == walk and r["controller"] == controller]
+            if not group:
+                continue
             falls = [r["fell"] for r in group if r["fell"] is not None]
-            mean = f"{np.mean(falls):.2f}" if falls else "-"
-            print(f"| {walk} | {controller} | {len(group) - len(falls)} / {len(group)} | {mean} |")
+            landings = [
+                1000.0 * r["landing"]
+                for r in group
+                if r["fell"] is None and r["landing"] is not None
+            ]
+            cells = [walk, controller, f"{len(group) - len(falls)} / {len(group)}"]
+            cells.append(_fmt(np.mean(falls) if falls else None, ".2f"))
+            scores = (("zmp_x_p2p", ".3f"), ("zmp_y_p2p", ".3f"), ("pitch_rate_p2p", ".2f"))
+            for key, spec in scores:
+                values = np.array([r["scores"][key] for r in group], dtype=float)
+                sd = np.std(values, ddof=1) if len(values) > 1 else np.nan
+                cells.append(f"{_fmt(np.mean(values), spec)} ± {_fmt(sd, spec)}")
+            cells.append(_fmt(min(r["inside"] for r in group), ".3f"))
+            cells.append(f"{np.median(landings):.1f} / {max(landings):.1f}" if landings else "-")
+            print("| " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
