@@ -95,6 +95,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             swing_horizontal_end=g.horizontal_end,
             swing_ramp=g.swing_ramp or None,
             swing_aim=g.aim_touchdown,
+            touchdown_depth=g.touchdown_depth,
             step_adjustment_limit=g.step_adjustment,
             **stack,
         )

@@ -103,6 +103,13 @@ class GaitSection:
         "walking: stretch the swing's horizontal travel to be over the footprint where the"
         " swing path meets the ground",
     )
+    touchdown_depth: float = _f(
+        0.005,
+        "walking: how far below the ground the swing path ends, so that the sole lands by"
+        " the planned time, m",
+        0.0,
+        0.05,
+    )
     step_adjustment: float = _f(
         0.0, "walking: largest DCM step adjustment of a footprint along x, m (0: off)", 0.0, 0.3
     )

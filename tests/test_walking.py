@@ -218,6 +218,8 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     walk = load_scenario(scenarios / "walk.toml")
     assert walk.gait.n_steps == 10
     walk = walk.replace(controller=replace(walk.controller, name=name))
+    # not the controller's defaults, so that the wiring is what is tested
+    walk = walk.replace(gait=replace(walk.gait, touchdown_depth=0.003, aim_touchdown=False))
     world = experiment.make_world(walk)
     controller = experiment.build_controller(walk, experiment.controller_model(walk, world.wearer))
     assert isinstance(controller, WalkingController)
@@ -228,6 +230,7 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert controller.config.swing_horizontal_end == walk.gait.horizontal_end
     assert controller.config.swing_ramp == (walk.gait.swing_ramp or None)
     assert controller.config.swing_aim == walk.gait.aim_touchdown
+    assert controller.config.touchdown_depth == walk.gait.touchdown_depth
 
 
 def test_paper_run_writes_its_metrics(tmp_path) -> None:
