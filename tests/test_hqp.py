@@ -72,17 +72,30 @@ KNOWN = {
     ("test_lower_level_cannot_push", "cascade:osqp"): _FIRST_ORDER,
     ("test_lower_level_cannot_push", "cascade:proxqp"): _FIRST_ORDER,
     ("test_multiplying_a_row_by_10", "cascade:proxqp"): _FIRST_ORDER,
+    ("test_adding_or_removing", "daqp"): (
+        "native DAQP: on some machines of the same kind, with the same pinned versions, one "
+        "random instance's level-2 inequality violation moves from 1.4e-10 to 3.1e-8 when a "
+        "lower level is added (its soft rows are held to about 3e-8 there, not 1e-8)"
+    ),
+}
+# Of those, the ones whose outcome depends on the machine's floating-point path (they pass
+# on some machines and fail on others, same versions): xfail, but not strict.
+MACHINE_DEPENDENT = {
+    ("test_status_is_optimal_on_well_posed_hierarchies", "cascade:osqp"),
+    ("test_adding_or_removing", "daqp"),
 }
 
 
 def backends(test: str, extra: tuple[str, ...] = ()) -> list:
-    """The back-ends to run ``test`` on, the KNOWN failures marked strict xfail."""
+    """The back-ends to run ``test`` on, the KNOWN failures marked xfail (strict unless
+    MACHINE_DEPENDENT)."""
     params = []
     for backend in (*BACKENDS, *extra):
-        reasons = [
-            r for (prefix, name), r in KNOWN.items() if test.startswith(prefix) and backend == name
+        known = [key for key in KNOWN if test.startswith(key[0]) and backend == key[1]]
+        marks = [
+            pytest.mark.xfail(strict=key not in MACHINE_DEPENDENT, reason=KNOWN[key])
+            for key in known[:1]
         ]
-        marks = [pytest.mark.xfail(strict=True, reason=reasons[0])] if reasons else []
         params.append(pytest.param(backend, marks=marks, id=backend))
     return params
 
