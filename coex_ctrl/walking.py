@@ -54,9 +54,11 @@ on an edge and their compliance). A ZMP reference through the sole centres (±0.
 asks the preview servo for a ±4 cm sway, a pelvis roll near the hip A/A limits; with the
 rocking of a CoM kept between the soles (ZMP at the inner edges, no double-support
 control) every touchdown came with a sideways velocity that the next steps ratcheted up.
-``zmp_inset`` = 0.026 m (ZMP lines at ±0.062 m) was the best of the insets tried
-(README, walking): the CoM sways towards each stance sole's inner edge, 18 mm from the
-centre line, where the CoP can start to hold it, with the pelvis roll within about ±10°.
+``zmp_inset`` = 0.040 m (ZMP lines at ±0.048 m): the CoM sways towards each stance
+sole's inner edge, where the CoP can start to hold it, with the pelvis roll within about
+±10°. 0.026 m (±0.062 m) was the best of the first insets tried; with the later changes
+to the stack it let CMC's heavier wearers overshoot outwards in single support, keep
+that place through double support and miss the next stance sole (README, walking).
 
 **Sagittal balance.** The CoM's x acceleration comes from the CoP, within the sole, and
 from the angular momentum of the heavy upper body (the hip strategy). With the torso's
@@ -189,7 +191,7 @@ class WalkingConfig:
     kd_posture: float = 10.0
     torso_damping: float = 0.05
     ramp_time: float = 0.05
-    zmp_inset: float = 0.026
+    zmp_inset: float = 0.040
     descent_speed: float = 0.2
     touchdown_depth: float = 0.005
     step_adjustment_limit: float = 0.0
