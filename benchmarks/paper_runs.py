@@ -2,11 +2,13 @@
 
 Each run is ``scenarios/paper_free.toml`` or ``scenarios/paper_push.toml`` (20 s; the
 controller's model is the nominal wearer) for one study wearer and one controller, run
-headless in a process pool (all cores by default); each run's metrics JSON goes to
-``--out``. Prints one row per run (fall or not, QP failures and skipped levels, the paper's
-three scores, the share of samples with the ZMP inside the support polygon, the largest
-landing error, the CoM's forward travel against the plan's before any step adjustment)
-and a summary per controller and walk.
+as a campaign (:mod:`sim.campaign`: a local process pool, all cores by default, and its
+cache under ``--out``: a repeated invocation re-runs nothing). Prints one row per run
+(fall or not, QP failures and skipped levels, the paper's three scores, the share of
+samples with the ZMP inside the support polygon, the largest landing error, the CoM's
+forward travel against the plan's before any step adjustment) and a summary per
+controller and walk. The campaign command gives the same runs with the paper's
+statistics: ``coex-sim campaign scenarios/campaign_paper.toml --report``.
 
 Usage: python benchmarks/paper_runs.py [--wearers 1 2 ...] [--controllers zif bac cmc]
        [--walks free push] [--duration 20] [--workers N] [--out out/paper_runs]
@@ -16,51 +18,37 @@ from __future__ import annotations
 
 import argparse
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from sim.experiment import run_scenario
-from sim.scenario import load_scenario
+from sim.campaign import load_results, parse_campaign, run_campaign
 from sim.subjects import study_wearers
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
-WALKS = {"free": SCENARIOS / "paper_free.toml", "push": SCENARIOS / "paper_push.toml"}
+WALKS = {"free": "paper_free", "push": "paper_push"}
 
 
-def one_run(walk: str, wearer: int, controller: str, duration: float, out: str) -> dict:
-    """Run one walk; the row's values."""
-    scenario = load_scenario(WALKS[walk])
-    scenario = scenario.replace(
-        wearer=wearer,
-        duration=duration,
-        controller=replace(scenario.controller, name=controller),
-    )
-    path = Path(out) / f"{walk}_{controller}_w{wearer}"
-    result, metrics, _ = run_scenario(scenario, path, rrd=False)
+def row(metrics: dict, series: np.lib.npyio.NpzFile) -> dict:
+    """One run's values, from its metrics and its saved series."""
     d = metrics["diagnostics"]
     counts = d.get("qp_status_counts", {})
-    landing = d.get("landing_error", {}).get("max")
-    trace = result.trace
-    offset = trace.diagnostics["plan_offset"][-1] if "plan_offset" in trace.diagnostics else 0.0
+    offset = series["plan_offset"][-1] if "plan_offset" in series.files else 0.0
+    zmp_ref, com = series["zmp_ref"], series["com"]
     return {
-        "walk": walk,
-        "wearer": wearer,
-        "controller": controller,
+        "walk": {v: k for k, v in WALKS.items()}[metrics["task"]["scenario"]],
+        "wearer": metrics["task"]["wearer"],
+        "controller": metrics["task"]["controller"],
         "fell": metrics["outcome"]["t_fall"] if metrics["outcome"]["fell"] else None,
         "error": metrics["outcome"]["error"] is not None,
         "qp_failed": counts.get("1", 0),
         "qp_skipped": counts.get("2", 0),
         "scores": metrics["scores"],
         "inside": metrics["zmp_inside_fraction"],
-        "landing": landing,
+        "landing": d.get("landing_error", {}).get("max"),
         # the CoM's forward travel, and the plan's before the step adjustments moved it
-        "distance": float(trace.com[-1, 0] - trace.com[0, 0]),
-        "planned": float(trace.zmp_ref[-1, 0] - trace.zmp_ref[0, 0] - offset),
-        "wall": result.wall_time,
+        "distance": float(com[-1, 0] - com[0, 0]),
+        "planned": float(zmp_ref[-1, 0] - zmp_ref[0, 0] - offset),
     }
 
 
@@ -77,17 +65,20 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--out", default="out/paper_runs")
     args = parser.parse_args()
-    jobs = [
-        (walk, wearer, controller)
-        for walk in args.walks
-        for controller in args.controllers
-        for wearer in args.wearers
-    ]
-    rows = []
-    with ProcessPoolExecutor(args.workers) as pool:
-        futures = [pool.submit(one_run, *job, args.duration, args.out) for job in jobs]
-        for future in tqdm(as_completed(futures), total=len(futures), unit="run"):
-            rows.append(future.result())
+    spec = parse_campaign(
+        {
+            "name": "paper_runs",
+            "scenarios": [f"{WALKS[w]}.toml" for w in args.walks],
+            "wearers": args.wearers,
+            "controllers": args.controllers,
+            "set": {"duration": args.duration},
+        },
+        SCENARIOS,
+    )
+    run_campaign(spec, args.out, args.workers)
+    _, results = load_results(args.out)
+    runs = Path(args.out) / "runs"
+    rows = [row(m, np.load(runs / f"{m['key']}.trace.npz")) for m in results]
     rows.sort(key=lambda r: (r["walk"], r["controller"], r["wearer"]))
     print(
         "| walk | controller | wearer | fall | QP failed / skipped ticks | x_ZMP p2p m "

@@ -5,9 +5,12 @@ Subcommands:
     wearers        list the twelve study wearers and their total system mass (--mjcf DIR
                    also writes each coupled exo + wearer model)
     validate       check our kinematics and dynamics against MuJoCo on random states
+    campaign SPEC  run a benchmark campaign (cached; local process pool or Dask cluster)
+    report DIR     write a campaign's Markdown report with its statistics and plots
 
-Exit status: 0 success, 1 the run fell or the controller failed (files still written),
-2 bad input (scenario file, option), nothing written.
+Exit status: 0 success, 1 the run fell or the controller failed (files still written) or,
+for a campaign, some task raised (the others are kept), 2 bad input (scenario or campaign
+file, option), nothing run or written.
 """
 
 from __future__ import annotations
@@ -115,6 +118,47 @@ def _validate(args: argparse.Namespace) -> int:
     return 1
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from sim.campaign import CampaignError, load_campaign, run_campaign
+
+    try:
+        spec = load_campaign(args.spec)
+    except CampaignError as err:
+        print(f"coex-sim campaign: {err}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(
+            f"coex-sim campaign: --workers: expected at least 1, got {args.workers}",
+            file=sys.stderr,
+        )
+        return 2
+    out = args.out or Path("out") / spec.name
+    result = run_campaign(spec, out, args.workers, args.scheduler, progress=not args.quiet)
+    print(
+        f"{spec.name}: {len(result.ran)} runs now, {len(result.cached)} from the cache, "
+        f"{len(result.failed)} failed, {len(result.fell)} fell; {result.wall_time:.1f} s; "
+        f"results in {out}"
+    )
+    for key, message in result.failed.items():
+        print(f"failed {key}: {message} ({out / 'runs' / (key + '.error.txt')})", file=sys.stderr)
+    if args.report:
+        from sim.report import write_report
+
+        print(f"report: {write_report(out)}")
+    return 1 if result.failed else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from sim.report import write_report
+
+    try:
+        print(write_report(args.dir))
+    except (FileNotFoundError, ValueError) as err:
+        print(f"coex-sim report: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="coex-sim",
@@ -152,6 +196,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tol", type=float, default=1e-9, help="largest relative error allowed")
     p.set_defaults(run=_validate)
+
+    p = sub.add_parser("campaign", help="run a benchmark campaign spec (TOML), cached")
+    p.add_argument("spec", type=Path, help="campaign file, e.g. scenarios/campaign_paper.toml")
+    p.add_argument("--out", type=Path, help="campaign folder (default: out/<campaign name>)")
+    p.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    p.add_argument(
+        "--scheduler", help="address of a Dask scheduler (tcp://host:8786): run the tasks there"
+    )
+    p.add_argument("--report", action="store_true", help="write the report when done")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=_campaign)
+
+    p = sub.add_parser("report", help="write a campaign folder's report (Markdown, PNG)")
+    p.add_argument("dir", type=Path, help="the campaign folder (its --out)")
+    p.set_defaults(run=_report)
 
     args = parser.parse_args(argv)
     return args.run(args)

@@ -26,7 +26,7 @@ from sim.sensors import SensorConfig
 from sim.subjects import Wearer, coupled_spec, nominal_wearer, study_wearer
 from sim.world import World, WorldConfig, build_world, standing_pose
 
-__all__ = ["Outputs", "build_controller", "resolve_wearer", "run_scenario"]
+__all__ = ["Outputs", "build_controller", "resolve_wearer", "run_scenario", "simulate_scenario"]
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,27 @@ def run_config(scenario: Scenario) -> RunConfig:
     )
 
 
+def simulate_scenario(
+    scenario: Scenario, progress: Callable[[float], None] | None = None
+) -> tuple[RunResult, dict, World]:
+    """Run a scenario in memory: the run result, its metrics dict and the world it ran in.
+
+    A controller exception does not raise: it is in the metrics' outcome.
+    """
+    world = make_world(scenario)
+    controller = build_controller(scenario, controller_model(scenario, world.wearer))
+    result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
+    info = {
+        "scenario": scenario.name,
+        "wearer": scenario.wearer,
+        "controller": scenario.controller.name,
+        "controller_model_wearer": scenario.controller.model_wearer,
+        "system_mass_kg": world.robot.total_mass,
+        "wall_time_s": result.wall_time,
+    }
+    return result, compute_metrics(result.trace, result.outcome, info), world
+
+
 def run_scenario(
     scenario: Scenario,
     out: Path,
@@ -142,18 +163,7 @@ def run_scenario(
     out = Path(out)
     if out.suffix == ".rrd":
         out = out.with_suffix("")
-    world = make_world(scenario)
-    controller = build_controller(scenario, controller_model(scenario, world.wearer))
-    result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
-    info = {
-        "scenario": scenario.name,
-        "wearer": scenario.wearer,
-        "controller": scenario.controller.name,
-        "controller_model_wearer": scenario.controller.model_wearer,
-        "system_mass_kg": world.robot.total_mass,
-        "wall_time_s": result.wall_time,
-    }
-    metrics = compute_metrics(result.trace, result.outcome, info)
+    result, metrics, world = simulate_scenario(scenario, progress)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_rrd_now = scenario.log.rrd if rrd is None else rrd
     rrd_path = (

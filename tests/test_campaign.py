@@ -1,0 +1,225 @@
+"""The campaign command: spec checks, cache keys, the process pool against a Dask
+LocalCluster, the cache on a second invocation, resuming, and the report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.campaign import CampaignError, load_campaign, parse_campaign, run_campaign, tasks
+from sim.cli import main
+from sim.stats import analyse
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = REPO / "scenarios"
+
+SMALL = f"""
+name = "small"
+analysis = "paper"
+scenarios = ["{SCENARIOS / "paper_push.toml"}"]
+wearers = [1, 12]          # the lightest and the heaviest wearer
+controllers = ["zif", "bac", "cmc"]
+
+[set]
+duration = 5.5             # s: one scoring window from 4 s
+"""
+
+
+# The controller's timing diagnostics (s, or ms for the solve): what may differ.
+TIMINGS = ("build_time", "kinematics_time", "model_time", "solve_time_ms")
+
+
+def _spec_file(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "names"),
+    [
+        (('controllers = ["zif", "bac", "cmc"]', 'controllers = ["zif", "foo"]'), "controllers[1]"),
+        (("wearers = [1, 12]", "wearers = []"), "wearers"),
+        (('analysis = "paper"', 'analysis = "paper"\nbogus = 1'), "'bogus'"),
+        (("wearers = [1, 12]", "wearers = [1, 13]"), "wearers[1]"),
+        (("duration = 5.5", "duration = 5.5\ngait.bogus = 2"), "gait.bogus"),
+        (("duration = 5.5", "duration = -1.0"), "duration"),
+        (("paper_push.toml", "no_such.toml"), "scenarios[0]"),
+    ],
+)
+def test_a_bad_spec_exits_2_with_one_line_before_any_run(tmp_path, capsys, change, names):
+    spec = _spec_file(tmp_path, SMALL.replace(*change))
+    out = tmp_path / "out"
+    assert main(["campaign", str(spec), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err, err
+    assert err.startswith(f"coex-sim campaign: {spec}: ") and names in err, err
+    assert not out.exists()  # nothing ran, nothing was written
+
+
+def test_an_unknown_sweep_key_names_the_task(tmp_path):
+    text = SMALL + '\n[[sweep]]\nkey = "gait.step_length"\nvalues = [0.1, 0.9]\n'
+    with pytest.raises(CampaignError, match=r"gait.step_length = 0.9: .*gait.step_length"):
+        load_campaign(_spec_file(tmp_path, text))
+
+
+def test_tasks_are_the_product_and_keys_follow_configuration_and_code(tmp_path):
+    text = SMALL + '\n[[sweep]]\nkey = "gait.clearance"\nvalues = [0.02, 0.03]\n'
+    spec = load_campaign(_spec_file(tmp_path, text))
+    all_tasks = tasks(spec, version="a")
+    assert len(all_tasks) == 2 * 3 * 2  # sweep values x controllers x wearers
+    assert len({t.key for t in all_tasks}) == len(all_tasks)
+    first = all_tasks[0]
+    assert first.labels == {
+        "scenario": "paper_push",
+        "wearer": 1,
+        "controller": "zif",
+        "seed": 0,
+        "gait.clearance": 0.02,
+    }
+    assert first.scenario["gait"]["clearance"] == 0.02 and first.scenario["duration"] == 5.5
+    assert [t.key for t in tasks(spec, version="a")] == [t.key for t in all_tasks]
+    assert tasks(spec, version="b")[0].key != first.key  # another code version
+    # the same run written differently (a default spelled out) has the same key
+    same = parse_campaign(
+        {
+            "scenarios": [str(SCENARIOS / "paper_push.toml")],
+            "wearers": [1],
+            "controllers": ["zif"],
+            "set": {"duration": 5.5, "gait": {"clearance": 0.02}, "world": {"timestep": 0.001}},
+        },
+        tmp_path,
+    )
+    assert tasks(same, version="a")[0].key == first.key
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """The small campaign through the process pool, then again (cached), then on a Dask
+    LocalCluster into another folder."""
+    from dask.distributed import LocalCluster
+
+    root = tmp_path_factory.mktemp("campaign")
+    spec = load_campaign(_spec_file(root, SMALL))
+    pool = run_campaign(spec, root / "pool", workers=2, progress=False)
+    again = run_campaign(spec, root / "pool", workers=2, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster:
+        dask = run_campaign(
+            spec, root / "dask", scheduler=cluster.scheduler_address, progress=False
+        )
+    return spec, root, pool, again, dask
+
+
+def _metrics(folder: Path) -> dict[str, dict]:
+    return {p.name: json.loads(p.read_text()) for p in (folder / "runs").glob("*.metrics.json")}
+
+
+def test_pool_and_dask_give_identical_metrics(small):
+    _, root, pool, _, dask = small
+    assert len(pool.ran) == len(dask.ran) == 6 and not pool.failed and not dask.failed
+    a, b = _metrics(root / "pool"), _metrics(root / "dask")
+    assert sorted(a) == sorted(b) and len(a) == 6
+    for name in a:  # everything but the timings of this machine
+        for m in (a[name], b[name]):
+            assert m["info"].pop("wall_time_s") > 0
+            for timing in TIMINGS:
+                assert m["diagnostics"].pop(timing)["mean"] > 0
+        assert a[name] == b[name], name
+    for name in a:  # the saved series too
+        key = name.split(".")[0]
+        x = np.load(root / "pool" / "runs" / f"{key}.trace.npz")
+        y = np.load(root / "dask" / "runs" / f"{key}.trace.npz")
+        assert all(np.array_equal(x[s], y[s], equal_nan=True) for s in x.files)
+
+
+def test_a_second_invocation_runs_nothing(small):
+    _, root, pool, again, _ = small
+    assert again.ran == [] and sorted(again.cached) == sorted(pool.ran)
+    index = json.loads((root / "pool" / "campaign.json").read_text())
+    assert [i["ran"] for i in index["invocations"]] == [6, 0]
+    assert index["state"] == "complete"
+
+
+def test_an_interrupted_campaign_resumes_with_the_missing_run(small, tmp_path):
+    spec, root, pool, _, _ = small
+    folder = tmp_path / "resume"
+    (folder / "runs").mkdir(parents=True)
+    for p in (root / "pool" / "runs").iterdir():
+        (folder / "runs" / p.name).write_bytes(p.read_bytes())
+    lost = pool.ran[0]
+    (folder / "runs" / f"{lost}.metrics.json").unlink()  # killed before its metrics
+    resumed = run_campaign(spec, folder, workers=1, progress=False)
+    assert resumed.ran == [lost] and len(resumed.cached) == 5
+
+
+def test_the_report_has_the_anova_table_and_the_plots(small, capsys):
+    _, root, _, _, _ = small
+    assert main(["report", str(root / "pool")]) == 0
+    text = (root / "pool" / "report.md").read_text()
+    assert "Repeated-measures ANOVA" in text and "| score | wearers | F | df | p |" in text
+    assert "Bonferroni" in text and "**Verdict.**" in text
+    for figure in ("scores_paper_push.png", "trace_paper_push.png"):
+        path = root / "pool" / "figures" / figure
+        assert f"(figures/{figure})" in text
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+    assert "local process pool of 2" in text  # the invocations, with their wall times
+
+
+def test_report_of_a_folder_that_is_no_campaign_exits_2(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no campaign.json" in capsys.readouterr().err
+
+
+def _rows(scores: dict[str, list[float]]) -> list[dict]:
+    """Metrics rows of one scenario: controller -> the x_ZMP score of wearers 1, 2, ..."""
+    rows = []
+    for controller, values in scores.items():
+        for wearer, x in enumerate(values, start=1):
+            rows.append(
+                {
+                    "task": {"scenario": "s", "wearer": wearer, "controller": controller},
+                    "outcome": {"fell": False, "t_fall": None, "error": None},
+                    "scores": {"zmp_x_p2p": x, "zmp_y_p2p": 0.1 + 0.01 * x, "pitch_rate_p2p": x},
+                }
+            )
+    return rows
+
+
+def test_repeated_measures_anova_matches_its_sums_of_squares():
+    rng = np.random.default_rng(3)
+    Y = rng.normal(0.4, 0.05, (12, 3)) + np.array([0.0, 0.03, 0.05])  # wearers x controllers
+    (a,) = analyse(
+        _rows({c: list(Y[:, k]) for k, c in enumerate(["zif", "bac", "cmc"])}),
+        ["zif", "bac", "cmc"],
+    )
+    s = a.scores[0]
+    n, k = Y.shape
+    grand = Y.mean()
+    ss_cond = n * np.sum((Y.mean(axis=0) - grand) ** 2)
+    ss_subj = k * np.sum((Y.mean(axis=1) - grand) ** 2)
+    ss_error = np.sum((Y - grand) ** 2) - ss_cond - ss_subj
+    F = (ss_cond / (k - 1)) / (ss_error / ((k - 1) * (n - 1)))
+    assert pytest.approx(F, rel=1e-10) == s.F
+    assert (s.df_num, s.df_den) == (k - 1, (k - 1) * (n - 1))
+    from scipy.stats import f as f_dist
+
+    assert s.p == pytest.approx(f_dist.sf(F, k - 1, (k - 1) * (n - 1)), rel=1e-9)
+    # Bonferroni over 3 pairs: the corrected p is 3 times the raw one, capped at 1
+    for pr in s.pairs:
+        assert pr.p_corrected == pytest.approx(min(1.0, 3 * pr.p))
+
+
+def test_the_most_robust_controller_is_significantly_lowest_against_both():
+    rng = np.random.default_rng(4)
+    base = rng.normal(0.4, 0.05, 12)
+    noise = lambda: rng.normal(0.0, 0.003, 12)  # noqa: E731
+    clear = {"zif": base - 0.05 + noise(), "bac": base + noise(), "cmc": base + noise()}
+    (a,) = analyse(_rows(clear), ["zif", "bac", "cmc"])
+    assert a.scores[0].significant and a.scores[0].most_robust == "zif"
+    assert "ZIF is significantly the most robust on x_ZMP p2p" in a.verdict()
+    tied = {"zif": base - 0.05 + noise(), "bac": base - 0.05 + noise(), "cmc": base + noise()}
+    (b,) = analyse(_rows(tied), ["zif", "bac", "cmc"])
+    assert b.scores[0].significant and b.scores[0].most_robust is None
