@@ -8,7 +8,7 @@ choice of the scenario, never an accident of sharing objects with the simulator.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from coex_ctrl.controller import BalanceConfig, BalanceController
@@ -104,10 +104,14 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
 
 
 def make_world(scenario: Scenario) -> World:
-    """The simulated world for the scenario's wearer, reset to the standing pose."""
+    """The simulated world for the scenario's wearer, changed by its ``[uncertainty]``
+    (mass scale, upper body moved), reset to the standing pose."""
+    wearer = resolve_wearer(scenario.wearer)
+    u = scenario.uncertainty
     world = build_world(
-        resolve_wearer(scenario.wearer),
+        replace(wearer, mass=wearer.mass * u.mass_scale),
         WorldConfig(floor_friction=scenario.world.floor_friction, timestep=scenario.world.timestep),
+        upper_body_shift=tuple(u.upper_body_shift),
     )
     world.reset(standing_pose(world.robot, scenario.stance.knee))
     return world
@@ -131,7 +135,9 @@ def simulate_scenario(
     A controller exception does not raise: it is in the metrics' outcome.
     """
     world = make_world(scenario)
-    controller = build_controller(scenario, controller_model(scenario, world.wearer))
+    # the controller's model knows the wearer as listed, not the [uncertainty] changes
+    listed = resolve_wearer(scenario.wearer)
+    controller = build_controller(scenario, controller_model(scenario, listed))
     result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
     info = {
         "scenario": scenario.name,

@@ -150,6 +150,23 @@ class StanceSection:
 
 
 @dataclass(frozen=True)
+class UncertaintySection:
+    mass_scale: float = _f(
+        1.0,
+        "the simulated wearer's mass times this (segments by de Leva; the exo and the"
+        " controller's model unchanged)",
+        0.5,
+        2.0,
+    )
+    upper_body_shift: list[float] = _f(
+        [0.0, 0.0, 0.0],
+        "the simulated wearer's trunk, head and arms moved by this, pelvis axes, m"
+        " (each within 0.2 m; the controller's model unchanged)",
+        length=3,
+    )
+
+
+@dataclass(frozen=True)
 class PushSection:
     force: list[float] = _f([0.0, 0.0, 0.0], "peak force, world axes, N", length=3)
     start: float = _f(0.0, "start time, s", 0.0, 1e4)
@@ -175,6 +192,7 @@ class Scenario:
     sensors: SensorsSection = field(default_factory=SensorsSection)
     log: LogSection = field(default_factory=LogSection)
     stance: StanceSection = field(default_factory=StanceSection)
+    uncertainty: UncertaintySection = field(default_factory=UncertaintySection)
     pushes: list[PushSection] = field(default_factory=list, metadata={"help": "extra pushes"})
 
     def all_pushes(self) -> list[Push]:
@@ -274,6 +292,11 @@ def _check_references(s: Scenario) -> None:
         raise ScenarioError(
             f"log.rate_hz: expected a multiple of 100 Hz that divides control.rate_hz "
             f"({s.control.rate_hz:g}), got {s.log.rate_hz:g}"
+        )
+    shift = s.uncertainty.upper_body_shift
+    if max(abs(x) for x in shift) > 0.2:
+        raise ScenarioError(
+            f"uncertainty.upper_body_shift: expected each component within 0.2 m, got {shift}"
         )
     from sim.subjects import study_wearers
 

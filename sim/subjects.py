@@ -377,7 +377,10 @@ def _add_trunk(body: mujoco.MjsBody, name: str, p: Placement) -> None:
 
 
 def coupled_spec(
-    wearer: Wearer, exo: Path = EXO_XML, exo_height: float | None = None
+    wearer: Wearer,
+    exo: Path = EXO_XML,
+    exo_height: float | None = None,
+    upper_body_shift: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> mujoco.MjSpec:
     """The exo adjusted to ``wearer`` with the wearer's segments welded onto it.
 
@@ -397,7 +400,9 @@ def coupled_spec(
       axis and the top of the foot plate (the wearer's foot in the shoe); longitudinal
       axis along x;
     * ``lower_trunk_wearer`` and ``upper_body_wearer`` (middle and upper trunk, head and
-      both arms, lumped exactly) in ``pelvis``, from :func:`standing_layout`.
+      both arms, lumped exactly) in ``pelvis``, from :func:`standing_layout`; the upper
+      body, its geoms with it, translated by ``upper_body_shift`` (m, pelvis axes: a
+      wearer who sits in the exo off its design position; zero by default).
 
     Geoms (group 1, skin colour, volume-equivalent sizes): capsules for the legs and arms,
     ellipsoids for the trunk, a sphere for the head, all with ``contype 2, conaffinity 0``
@@ -444,6 +449,7 @@ def coupled_spec(
 
     mass, com, inertia = _lump([layout[name] for name in UPPER_BODY])
     body = _add_segment_body(pelvis, "upper_body_wearer", mass, com, inertia)
+    body.pos = np.asarray(upper_body_shift, dtype=float)
     for name in ("middle_trunk", "upper_trunk"):
         _add_trunk(body, f"{name}_wearer", layout[name])
     head = layout["head"]

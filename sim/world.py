@@ -96,13 +96,18 @@ class World:
         mujoco.mj_forward(self.model, self.data)
 
 
-def build_world(wearer: Wearer, config: WorldConfig = WorldConfig()) -> World:
-    """The exo with ``wearer`` on the floor of ``models/scene.xml``.
+def build_world(
+    wearer: Wearer,
+    config: WorldConfig = WorldConfig(),
+    upper_body_shift: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> World:
+    """The exo with ``wearer`` on the floor of ``models/scene.xml`` (the wearer's upper
+    body moved by ``upper_body_shift``, m, pelvis axes: :func:`sim.subjects.coupled_spec`).
 
     The friction is set on the floor *and* on both foot geoms: the feet have
     ``priority="1"`` in ``coex.xml``, so a foot-floor contact takes the foot's friction.
     """
-    spec = coupled_spec(wearer, SCENE_XML)
+    spec = coupled_spec(wearer, SCENE_XML, upper_body_shift=upper_body_shift)
     spec.option.timestep = config.timestep
     for name in ("floor", *(f"{side}_foot" for side in SIDES)):
         geom = spec.geom(name)

@@ -11,7 +11,11 @@ import pytest
 from sim.cli import main
 from sim.scenario import ScenarioError, load_scenario, parse_scenario
 
-SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.toml"))
+SCENARIOS = sorted(
+    p
+    for p in (Path(__file__).resolve().parent.parent / "scenarios").glob("*.toml")
+    if not p.name.startswith("campaign_")  # campaign specs: tests/test_campaign.py
+)
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
@@ -42,6 +46,11 @@ BAD = {
     "push force length": ("[[pushes]]\nforce = [1, 2]\n", "pushes[0].force"),
     "not toml": ("duration = = 3\n", "TOML"),
     "control period not whole steps": ("[control]\nrate_hz = 300.0\n", "control.rate_hz"),
+    "mass scale out of range": ("[uncertainty]\nmass_scale = 3.0\n", "uncertainty.mass_scale"),
+    "upper body moved too far": (
+        "[uncertainty]\nupper_body_shift = [0.0, 0.3, 0.0]\n",
+        "uncertainty.upper_body_shift",
+    ),
     "log rate not dividing": (
         "[control]\nrate_hz = 500.0\n[log]\nrate_hz = 300.0\n",
         "log.rate_hz",
@@ -87,3 +96,30 @@ def test_replace_accepts_sections_and_revalidates() -> None:
 
 def test_missing_scenario_file_exits_2(tmp_path: Path) -> None:
     assert main(["run", str(tmp_path / "none.toml")]) == 2
+
+
+def test_uncertainty_changes_the_simulated_wearer_not_the_controllers_model() -> None:
+    import mujoco
+    import numpy as np
+
+    from sim.experiment import controller_model, make_world, resolve_wearer
+
+    base = parse_scenario({"wearer": 5, "controller": {"model_wearer": "simulated"}})
+    shift = np.array([0.03, -0.02, 0.01])
+    changed = base.replace(uncertainty={"mass_scale": 1.3, "upper_body_shift": list(shift)})
+    w0, w1 = make_world(base), make_world(changed)
+    wearer = resolve_wearer(5)
+    assert w1.robot.total_mass - w0.robot.total_mass == pytest.approx(0.3 * wearer.mass)
+    # the upper body alone moves: the system CoM by its mass share of the shift
+    w2 = make_world(base.replace(uncertainty={"upper_body_shift": list(shift)}))
+    w2.data.qpos[:] = w0.data.qpos  # the same pose (the standing pose re-centres the CoM)
+    for w in (w0, w2):
+        mujoco.mj_forward(w.model, w.data)
+    ub = mujoco.mj_name2id(w2.model, mujoco.mjtObj.mjOBJ_BODY, "upper_body_wearer")
+    share = w2.model.body_mass[ub] / w2.robot.total_mass
+    R = w2.data.xmat[w2.pelvis_body].reshape(3, 3)  # pelvis axes to world
+    moved = w2.data.subtree_com[0] - w0.data.subtree_com[0]
+    np.testing.assert_allclose(moved, share * (R @ shift), atol=1e-12)
+    # the controller's model knows the wearer as listed, whatever the uncertainty
+    m0, m1 = controller_model(base, wearer), controller_model(changed, wearer)
+    assert m1.total_mass == m0.total_mass == pytest.approx(w0.robot.total_mass)
