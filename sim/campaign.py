@@ -66,6 +66,15 @@ from tqdm import tqdm
 
 from sim.scenario import ControllerSection, ScenarioError, parse_scenario
 from sim.subjects import study_wearers
+from sim.threshold import (
+    Search,
+    ThresholdError,
+    ThresholdSpec,
+    next_force,
+    parse_threshold,
+    pushed,
+    searches,
+)
 
 __all__ = [
     "CampaignError",
@@ -82,10 +91,10 @@ __all__ = [
 ]
 
 REPO = Path(__file__).resolve().parent.parent
-ANALYSES = ("paper", "none")
+ANALYSES = ("paper", "push_threshold", "none")
 CONTROLLERS = tuple(dataclasses.fields(ControllerSection)[0].metadata["choices"])
 # The sim modules a run never executes: they do not enter the code version.
-_NOT_RUN = {"campaign.py", "cli.py", "report.py", "stats.py", "validate.py"}
+_NOT_RUN = {"campaign.py", "cli.py", "report.py", "stats.py", "threshold.py", "validate.py"}
 # The libraries whose versions enter the code version.
 _LIBRARIES = ("mujoco", "numpy", "numba", "daqp", "qpsolvers", "osqp", "proxsuite", "scipy")
 # The series of a run kept in its .trace.npz (100 Hz; sim.trace.Trace), and the
@@ -122,6 +131,8 @@ class CampaignSpec:
         rrd: keep each run's Rerun log.
         set: dotted scenario key -> value, applied to every run.
         sweeps: grid over scenario keys (their product).
+        threshold: the push-threshold searches (:mod:`sim.threshold`), with
+            ``analysis = "push_threshold"``; None otherwise.
     """
 
     name: str
@@ -134,6 +145,7 @@ class CampaignSpec:
     rrd: bool = False
     set: dict[str, Any] = field(default_factory=dict)
     sweeps: list[Sweep] = field(default_factory=list)
+    threshold: ThresholdSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -185,6 +197,7 @@ _KEYS = {
     "rrd": "true or false",
     "set": "a table of scenario keys",
     "sweep": "a list of [[sweep]] tables with key and values",
+    "threshold": 'the push-threshold table (with analysis = "push_threshold")',
 }
 
 
@@ -285,6 +298,14 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
     rrd = data.get("rrd", False)
     if not isinstance(rrd, bool):
         raise CampaignError(f"rrd: expected true or false, got {rrd!r}")
+    if (analysis == "push_threshold") != ("threshold" in data):
+        raise CampaignError(
+            'threshold: a [threshold] table goes with analysis = "push_threshold", and only there'
+        )
+    try:
+        threshold = parse_threshold(data["threshold"]) if "threshold" in data else None
+    except ThresholdError as err:
+        raise CampaignError(str(err)) from None
     spec = CampaignSpec(
         name=str(data.get("name", name)),
         description=str(data.get("description", "")),
@@ -296,8 +317,11 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         rrd=rrd,
         set=_flatten(sets),
         sweeps=_sweeps(data),
+        threshold=threshold,
     )
-    tasks(spec)  # every task's scenario must be valid before anything runs
+    base = tasks(spec)  # every task's scenario must be valid before anything runs
+    if threshold is not None:
+        _threshold_searches(spec, base)  # and every search's push time
     return spec
 
 
@@ -382,16 +406,34 @@ def tasks(spec: CampaignSpec, version: str | None = None) -> list[Task]:
                 _set_dotted(data, "wearer", wearer)
                 _set_dotted(data, "controller.name", controller)
                 _set_dotted(data, "sensors.seed", seed)
-                scenario = dataclasses.asdict(parse_scenario(data, path.stem))
             except ScenarioError as err:
                 raise CampaignError(f"{where}: {err}") from None
-            labels = {
-                "scenario": scenario["name"],
-                "wearer": wearer,
-                "controller": controller,
-                "seed": seed,
-            } | swept
-            out.append(Task(labels, scenario, _key(scenario, version)))
+            labels = {"scenario": data["name"], "wearer": wearer, "controller": controller}
+            out.append(_task(labels | {"seed": seed} | swept, data, version, where))
+    return out
+
+
+def _task(labels: dict, data: dict, version: str, where: str) -> Task:
+    """A task from its labels and scenario data, validated and keyed."""
+    try:
+        scenario = dataclasses.asdict(parse_scenario(data, str(data.get("name", "scenario"))))
+    except ScenarioError as err:
+        raise CampaignError(f"{where}: {err}") from None
+    return Task(labels, scenario, _key(scenario, version))
+
+
+def _threshold_searches(spec: CampaignSpec, base: list[Task]) -> list[Search]:
+    """Every push-threshold search of the campaign (its tasks x directions x phases x
+    pulses)."""
+    from sim.experiment import gait_parameters
+
+    out = []
+    for task in base:
+        gait = gait_parameters(parse_scenario(task.scenario, task.scenario["name"]))
+        try:
+            out += searches(spec.threshold, task.labels, task.scenario, gait)
+        except ValueError as err:
+            raise CampaignError(f"{task.labels['scenario']}: {err}") from None
     return out
 
 
@@ -479,6 +521,7 @@ def _write_index(out: Path, spec: CampaignSpec, all_tasks: list[Task], extra: di
         "controllers": spec.controllers,
         "wearers": spec.wearers,
         "sweeps": [dataclasses.asdict(s) for s in spec.sweeps],
+        "threshold": dataclasses.asdict(spec.threshold) if spec.threshold else None,
         "tasks": [{"key": t.key, "labels": t.labels} for t in all_tasks],
     } | extra
     _write_atomic(out / "campaign.json", (json.dumps(index, indent=2) + "\n").encode())
@@ -495,32 +538,100 @@ def _invocations(out: Path) -> list[dict]:
 # -- execution ----------------------------------------------------------------------------
 
 
-def _pool_results(pending: list[Task], rrd: bool, workers: int | None) -> Iterator:
-    """(task, result or exception) as the local process pool finishes them."""
-    context = get_context("spawn")  # no fork of a process holding threads (tqdm, Dask)
-    with ProcessPoolExecutor(workers or os.cpu_count(), mp_context=context) as pool:
-        futures = {pool.submit(run_task, t.scenario, rrd): t for t in pending}
-        for future in futures_completed(futures):
+class _Executor:
+    """The local process pool or a Dask client, started on the first tasks to run and
+    kept for the campaign's rounds."""
+
+    def __init__(self, workers: int | None, scheduler: str | None, rrd: bool) -> None:
+        self.workers, self.scheduler, self.rrd = workers, scheduler, rrd
+        self._pool = self._client = None
+
+    def describe(self) -> str:
+        if self.scheduler:
+            return f"Dask scheduler {self.scheduler}"
+        return f"local process pool of {self.workers or os.cpu_count()}"
+
+    def run(self, pending: list[Task]) -> Iterator[tuple[Task, Any]]:
+        """(task, result or exception) as the tasks finish."""
+        if not pending:
+            return
+        if self.scheduler:
+            from dask.distributed import Client, as_completed
+
+            if self._client is None:
+                self._client = Client(self.scheduler)
+            futures = {
+                self._client.submit(
+                    run_task, t.scenario, self.rrd, key=f"coex-run-{t.key}", pure=False
+                ): t
+                for t in pending
+            }
+            done = as_completed(futures)
+        else:
+            if self._pool is None:
+                context = get_context("spawn")  # no fork of a process holding threads
+                self._pool = ProcessPoolExecutor(self.workers or os.cpu_count(), mp_context=context)
+            futures = {self._pool.submit(run_task, t.scenario, self.rrd): t for t in pending}
+            done = futures_completed(futures)
+        for future in done:
             try:
                 yield futures[future], future.result()
             except Exception as err:  # the task failed: reported, not fatal to the campaign
                 yield futures[future], err
 
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+        if self._client is not None:
+            self._client.close()
 
-def _dask_results(pending: list[Task], rrd: bool, address: str) -> Iterator:
-    """(task, result or exception) as the Dask cluster at ``address`` finishes them."""
-    from dask.distributed import Client, as_completed
 
-    with Client(address) as client:
-        futures = {
-            client.submit(run_task, t.scenario, rrd, key=f"coex-run-{t.key}", pure=False): t
-            for t in pending
-        }
-        for future in as_completed(futures):
-            try:
-                yield futures[future], future.result()
-            except Exception as err:
-                yield futures[future], err
+class _Grid:
+    """A campaign's tasks, all in one round."""
+
+    def __init__(self, spec: CampaignSpec, base: list[Task]) -> None:
+        self.tasks, self.total, self._given = base, len({t.key for t in base}), False
+
+    def round(self, runs: Path, failed: set[str]) -> list[Task]:
+        if self._given:
+            return []
+        self._given = True
+        return self.tasks
+
+
+class _Bisection:
+    """The push-threshold searches (:mod:`sim.threshold`): each round, the next force of
+    every search not done, replayed from the runs on disk."""
+
+    def __init__(self, spec: CampaignSpec, base: list[Task], version: str) -> None:
+        self.spec, self.version = spec.threshold, version
+        self.searches = _threshold_searches(spec, base)
+        self.total = len(self.searches) * self.spec.iterations
+
+    def task(self, search: Search, force: float) -> Task:
+        data, labels = pushed(self.spec, search, force)
+        return _task(labels, data, self.version, f"{search.labels}")
+
+    def history(self, search: Search, runs: Path) -> tuple[list[Task], Task | None]:
+        """The search's tasks found complete, in order, and the next one (None: done)."""
+        done, outcomes = [], []
+        while (force := next_force(self.spec, outcomes)[2]) is not None:
+            task = self.task(search, force)
+            path = runs / f"{task.key}.metrics.json"
+            if not path.exists():
+                return done, task
+            done.append(task)
+            outcomes.append(not _fell(path))
+        return done, None
+
+    def round(self, runs: Path, failed: set[str]) -> list[Task]:
+        out = []
+        for search in self.searches:
+            done, following = self.history(search, runs)
+            out += done
+            if following is not None and following.key not in failed:
+                out.append(following)
+        return out
 
 
 def run_campaign(
@@ -532,8 +643,11 @@ def run_campaign(
 ) -> CampaignResult:
     """Run the campaign's tasks that are not in the cache under ``out``.
 
+    A grid campaign runs its tasks in one round; a push-threshold campaign runs one
+    bisection step of every search per round (:mod:`sim.threshold`).
+
     Args:
-        out: the campaign folder: ``campaign.json`` (the tasks and this invocation's
+        out: the campaign folder: ``campaign.json`` (the tasks and every invocation's
             summary) and ``runs/`` (see the module docstring).
         workers: processes of the local pool (default: all cores).
         scheduler: a Dask scheduler address (``tcp://host:8786``); the tasks then run on
@@ -544,56 +658,72 @@ def run_campaign(
     out = Path(out)
     runs = out / "runs"
     runs.mkdir(parents=True, exist_ok=True)
-    all_tasks = tasks(spec)
-    unique = {t.key: t for t in all_tasks}  # identical runs are one run
-    cached = [k for k, t in unique.items() if _complete(runs, t)]
-    pending = [t for k, t in unique.items() if k not in set(cached)]
+    version = code_version()
+    base = tasks(spec, version)
+    plan = _Bisection(spec, base, version) if spec.threshold else _Grid(spec, base)
     history = _invocations(out)
-    _write_index(out, spec, all_tasks, {"state": "running", "invocations": history})
+    seen: dict[str, Task] = {}  # every task of the campaign so far, in order
+    ran, cached, fell, failed = [], [], [], {}
+    executor = _Executor(workers, scheduler, spec.rrd)
     bar = tqdm(
-        total=len(unique),
-        initial=len(cached),
+        total=plan.total,
         unit="run",
         desc=spec.name,
         disable=None if progress else True,  # None: off when stderr is not a terminal
         dynamic_ncols=True,
     )
-    ran, failed = [], {}
-    results = (
-        _dask_results(pending, spec.rrd, scheduler)
-        if scheduler
-        else _pool_results(pending, spec.rrd, workers)
-    )
-    fell = [k for k in cached if _fell(runs / f"{k}.metrics.json")]
-    for task, result in results if pending else ():
-        if isinstance(result, Exception):
-            failed[task.key] = f"{type(result).__name__}: {result}".splitlines()[0]
-            text = "".join(traceback.format_exception(result))
-            _write_atomic(runs / f"{task.key}.error.txt", text.encode())
-        else:
-            _store(runs, task, *result)
-            ran.append(task.key)
-            if _fell(runs / f"{task.key}.metrics.json"):
-                fell.append(task.key)
+
+    def count(key: str) -> None:
+        if _fell(runs / f"{key}.metrics.json"):
+            fell.append(key)
         bar.update(1)
         bar.set_postfix(fell=len(fell), failed=len(failed), remaining=bar.total - bar.n)
-    bar.close()
+
+    try:
+        while True:
+            batch = [t for t in plan.round(runs, set(failed)) if t.key not in seen]
+            if not batch:
+                break
+            seen |= {t.key: t for t in batch}
+            pending = []
+            for task in batch:
+                if _complete(runs, task):
+                    cached.append(task.key)
+                    count(task.key)
+                else:
+                    pending.append(task)
+            state = {"state": "running", "invocations": history}
+            _write_index(out, spec, list(seen.values()), state)
+            for task, result in executor.run(pending):
+                if isinstance(result, Exception):
+                    failed[task.key] = f"{type(result).__name__}: {result}".splitlines()[0]
+                    text = "".join(traceback.format_exception(result))
+                    _write_atomic(runs / f"{task.key}.error.txt", text.encode())
+                    bar.set_postfix(fell=len(fell), failed=len(failed))
+                else:
+                    _store(runs, task, *result)
+                    ran.append(task.key)
+                    count(task.key)
+    finally:
+        executor.close()
+        bar.close()
     wall = time.perf_counter() - t0
     invocation = {
         "finished": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "machine": machine(),
-        "executor": f"Dask scheduler {scheduler}"
-        if scheduler
-        else f"local process pool of {workers or os.cpu_count()}",
+        "executor": executor.describe(),
         "ran": len(ran),
         "cached": len(cached),
         "failed": failed,
         "wall_time_s": round(wall, 1),
     }
-    state = "incomplete" if failed else "complete"
-    extra = {"state": state, "code_version": code_version(), "invocations": [*history, invocation]}
-    _write_index(out, spec, all_tasks, extra)
-    return CampaignResult(all_tasks, ran, cached, failed, fell, wall)
+    extra = {
+        "state": "incomplete" if failed else "complete",
+        "code_version": version,
+        "invocations": [*history, invocation],
+    }
+    _write_index(out, spec, list(seen.values()), extra)
+    return CampaignResult(list(seen.values()), ran, cached, failed, fell, wall)
 
 
 def _fell(metrics_path: Path) -> bool:

@@ -59,6 +59,19 @@ def controller_model(scenario: Scenario, simulated: Wearer) -> RobotModel:
     return RobotModel.from_mujoco(coupled_spec(wearer, exo_height=simulated.height).compile())
 
 
+def gait_parameters(scenario: Scenario) -> GaitParameters:
+    """The walking gait of the scenario's ``[gait]`` section."""
+    g = scenario.gait
+    return GaitParameters(
+        step_length=g.step_length,
+        step_period=g.step_period,
+        double_support_ratio=g.double_support_ratio,
+        n_steps=g.n_steps,
+        t_start=g.t_start,
+        first_swing=g.first_swing,
+    )
+
+
 def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
     """The controller named by the scenario, built on ``model``."""
     c = scenario.controller
@@ -80,16 +93,8 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
         return BalanceController(model, q_ref, BalanceConfig(**stack))
     if c.name in FEEDBACKS:
         g = scenario.gait
-        gait = GaitParameters(
-            step_length=g.step_length,
-            step_period=g.step_period,
-            double_support_ratio=g.double_support_ratio,
-            n_steps=g.n_steps,
-            t_start=g.t_start,
-            first_swing=g.first_swing,
-        )
         config = WalkingConfig(
-            gait=gait,
+            gait=gait_parameters(scenario),
             feedback=c.name,
             clearance=g.clearance,
             swing_horizontal_end=g.horizontal_end,

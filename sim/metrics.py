@@ -313,6 +313,8 @@ def compute_metrics(
             ``|tau_cmd| > |tau| + 1e-9`` N m (the motor saturated).
         ``"diagnostics"``: the controller's numeric series summarized (see
             :func:`_diagnostics`; ``"solve_time_ms"`` in ms, ``"qp_status_counts"``).
+        ``"com_height_mean"``: mean height of the CoM over the samples, m.
+        ``"foot_half_size"``: half length and half width of the sole rectangle, m.
         ``"samples"``: number of samples; ``"rate_hz"``: their rate, Hz.
         ``"info"``: ``info`` as given (scenario, wearer, controller...).
     """
@@ -337,6 +339,8 @@ def compute_metrics(
             for j, name in enumerate(trace.joint_names)
         },
         "diagnostics": _diagnostics(trace.diagnostics),
+        "com_height_mean": _finite_mean(np.asarray(trace.com, dtype=float)[:, 2]),
+        "foot_half_size": [float(x) for x in trace.foot_half_size],
         "samples": n,
         "rate_hz": float(trace.rate_hz),
         "info": dict(info or {}),

@@ -1,16 +1,23 @@
 """A campaign's report: ``DIR/report.md`` with its tables and ``DIR/figures/*.png``.
 
-What it holds, for each scenario (and each combination of swept values):
+What it holds:
 
-- the runs that walked to the end and those that fell;
-- the mean ± SD of the paper's three scores per controller over the wearers, the
-  repeated-measures ANOVA and the Bonferroni-corrected pairwise tests
-  (:mod:`sim.stats`), and the verdict on the paper's claim (with ``analysis = "paper"``);
-- ``scores_<scenario>.png``: each score per controller, one point per wearer, the same
-  wearer's points joined (the repeated measures the ANOVA compares);
-- ``trace_<scenario>.png``: the measured ZMP (x, y) and torso pitch rate of a
-  representative run (the first controller's wearer with the median x_ZMP score) against
-  the ZMP reference, over the scored window;
+- for each scenario (and each combination of swept values, with ``analysis = "paper"``
+  or without sweeps): the runs that walked to the end and those that fell; the mean ± SD
+  of the paper's three scores per controller over the wearers; with ``analysis =
+  "paper"`` the repeated-measures ANOVA, the Bonferroni-corrected pairwise tests
+  (:mod:`sim.stats`) and the verdict on the paper's claim; ``scores_<scenario>.png``
+  (each score per controller, one point per wearer, the same wearer's points joined: the
+  repeated measures the ANOVA compares) and ``trace_<scenario>.png`` (the measured ZMP,
+  x and y, and torso pitch rate of a representative run, the first controller's wearer
+  with the median x_ZMP score, against the ZMP reference over the scored window);
+- with sweeps: per scenario, the runs that walk at each swept value per controller,
+  where each controller starts to fail along the first swept key, and
+  ``sweep_<scenario>.png`` (the share of runs walking against the first key, a line per
+  value of the second);
+- with ``analysis = "push_threshold"`` (:mod:`sim.threshold`): the largest push survived
+  per controller, pulse, phase and direction (mean ± SD over the wearers, N s, and the
+  DCM jump over the half-foot size) and ``thresholds_<pulse>s.png``, polar plots;
 - the campaign's invocations: machine, executor, runs and wall time of each;
 - every run's row (labels, fall, scores).
 
@@ -31,6 +38,8 @@ import pandas as pd  # noqa: E402
 
 from sim.campaign import load_results  # noqa: E402
 from sim.stats import SCORES, ScenarioAnalysis, analyse, frame  # noqa: E402
+from sim.threshold import ThresholdSpec  # noqa: E402
+from sim.threshold import results as threshold_results  # noqa: E402
 
 __all__ = ["write_report"]
 
@@ -175,7 +184,7 @@ def _invocations(index: dict) -> list[str]:
 
 
 def _runs_table(df) -> list[str]:
-    labels = [c for c in df.columns if c not in ("fell", "t_fall", "error", *SCORES)]
+    labels = [c for c in df.columns if c not in ("fell", "t_fall", "error", "key", *SCORES)]
     lines = [
         "## Every run",
         "",
@@ -189,6 +198,181 @@ def _runs_table(df) -> list[str]:
         cells = [str(r[c]) for c in labels] + [fall] + [_num(r[k]) for k in SCORES]
         lines.append("| " + " | ".join(cells) + " |")
     return [*lines, ""]
+
+
+def _score_sections(df, rows: list[dict], index: dict, out: Path, figures: Path) -> list[str]:
+    """Per scenario (and swept values): the scores, the statistics, the two figures."""
+    lines = []
+    for a in analyse(rows, index["controllers"]):
+        lines += _analysis_section(a, index["analysis"] == "paper")
+        group = df.loc[(df[list(a.group)] == pd.Series(a.group)).all(axis=1)]
+        slug = _slug(a.scenario)
+        _scores_figure(group, a, figures / f"scores_{slug}.png")
+        lines += [f"![scores](figures/scores_{slug}.png)", ""]
+        run = _representative(group, a)
+        npz = out / "runs" / f"{run['key']}.trace.npz" if run is not None else None
+        if npz is not None and npz.exists():
+            _trace_figure(npz, run, a.scenario, figures / f"trace_{slug}.png")
+            lines += [f"![trace](figures/trace_{slug}.png)", ""]
+    return lines
+
+
+def _sweep_section(df, index: dict, figures: Path) -> list[str]:
+    """Per scenario: the runs that walk to the end at each swept value, per controller,
+    and where each controller starts to fail; a plot of the share of wearers walking."""
+    keys = [s["key"] for s in index["sweeps"]]
+    controllers = index["controllers"]
+    lines = ["## Sweep", ""]
+    for scenario, group in df.groupby("scenario", sort=False):
+        lines += [
+            f"### {scenario}",
+            "",
+            "Runs that walk to the end (of the wearers and seeds), and the mean fall time:",
+            "",
+            "| " + " | ".join(keys) + " | " + " | ".join(c.upper() for c in controllers) + " |",
+            "|---" * (len(keys) + len(controllers)) + "|",
+        ]
+        for values, runs in group.groupby(keys, sort=False):
+            values = values if isinstance(values, tuple) else (values,)
+            cells = []
+            for c in controllers:
+                r = runs[runs.controller == c]
+                falls = r.t_fall[r.fell].dropna()
+                cell = f"{int((~r.fell).sum())} / {len(r)}"
+                cells.append(cell + (f", falls at {falls.mean():.1f} s" if len(falls) else ""))
+            lines.append("| " + " | ".join(map(str, values)) + " | " + " | ".join(cells) + " |")
+        lines += ["", *_failure_onsets(group, keys[0], controllers), ""]
+        slug = _slug(str(scenario))
+        _sweep_figure(group, keys, controllers, str(scenario), figures / f"sweep_{slug}.png")
+        lines += [f"![sweep](figures/sweep_{slug}.png)", ""]
+    return lines
+
+
+def _failure_onsets(group, key: str, controllers: list[str]) -> list[str]:
+    """For each controller: the range of ``key``'s values over which every run walks
+    (the other swept keys pooled), and the values where some run falls."""
+    order = list(dict.fromkeys(group[key]))
+    out = []
+    for c in controllers:
+        r = group[group.controller == c]
+        falls = [v for v in order if r[r[key] == v].fell.any()]
+        walking = [v for v in order if v not in falls]
+        if not falls:
+            text = f"every run walks over {key} = {order[0]} to {order[-1]}"
+        elif not walking:
+            text = f"some run falls at every {key}"
+        else:
+            text = f"every run walks at {key} = {', '.join(map(str, walking))}; falls at " + (
+                ", ".join(map(str, falls))
+            )
+        out.append(f"- {c.upper()}: {text}.")
+    return out
+
+
+def _sweep_figure(group, keys: list[str], controllers: list[str], title: str, path: Path) -> None:
+    x_key = keys[0]
+    xs = list(dict.fromkeys(group[x_key]))
+    lines_key = keys[1] if len(keys) > 1 else None
+    fig, axes = plt.subplots(
+        1, len(controllers), figsize=(4.2 * len(controllers), 3.4), sharey=True
+    )
+    axes = np.atleast_1d(axes)
+    for ax, c in zip(axes, controllers, strict=True):
+        r = group[group.controller == c]
+        for value in list(dict.fromkeys(r[lines_key])) if lines_key else [None]:
+            rr = r if value is None else r[r[lines_key] == value]
+            share = [float((~rr[rr[x_key] == x].fell).mean()) for x in xs]
+            ax.plot(range(len(xs)), share, marker="o", label=None if value is None else str(value))
+        ax.set_xticks(range(len(xs)), [str(x) for x in xs], rotation=45, fontsize=8)
+        ax.set_title(c.upper())
+        ax.set_xlabel(x_key)
+        ax.set_ylim(-0.05, 1.05)
+        if lines_key:
+            ax.legend(title=lines_key, fontsize=7, title_fontsize=7)
+    axes[0].set_ylabel("share of runs walking to the end")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _threshold_section(index: dict, rows: list[dict], figures: Path) -> list[str]:
+    """The largest push survived per controller, direction, phase and pulse (mean ± SD
+    over the wearers, N s, and as the DCM jump over the half-foot size); polar plots."""
+    spec = ThresholdSpec(**index["threshold"])
+    found = pd.DataFrame.from_records(threshold_results(spec, rows))
+    lines = [
+        "## Push thresholds",
+        "",
+        f"Bisection on the force of a pelvis push, {spec.iterations} runs per search, bracket "
+        f"0 to {spec.force_max:g} N (resolution {spec.force_max / 2**spec.iterations:.1f} N), "
+        f"the phases of step {spec.step}, {spec.after:g} s simulated after the pulse. "
+        "Impulse: the largest survived force times the pulse length; DCM: the jump that "
+        "impulse gives the system's DCM over the half-foot size along the push. "
+        "A search that never fell is counted at its largest force (marked ≥).",
+        "",
+    ]
+    if found.empty:
+        return [*lines, "No search has finished yet.", ""]
+    lines += [
+        "| controller | pulse s | phase | "
+        + " | ".join(f"{d} N s (DCM / half foot)" for d in spec.directions)
+        + " |",
+        "|---" * (3 + len(spec.directions)) + "|",
+    ]
+    for c in index["controllers"]:
+        for pulse in spec.pulses:
+            for phase in spec.phases:
+                cells = []
+                for d in spec.directions:
+                    r = found[
+                        (found.controller == c)
+                        & (found.pulse == pulse)
+                        & (found.phase == phase)
+                        & (found.direction == d)
+                    ]
+                    if r.empty:
+                        cells.append("-")
+                        continue
+                    mark = "" if r.bounded.all() else "≥ "
+                    sd = r.impulse.std(ddof=1) if len(r) > 1 else math.nan
+                    cells.append(
+                        f"{mark}{r.impulse.mean():.1f} ± {_num(sd, '.1f')} "
+                        f"({r.dcm_over_half_foot.mean():.2f})"
+                    )
+                lines.append(f"| {c.upper()} | {pulse:g} | {phase} | " + " | ".join(cells) + " |")
+    for pulse in spec.pulses:
+        name = f"thresholds_{_slug(f'{pulse:g}')}s.png"
+        _threshold_figure(
+            found[found.pulse == pulse], index["controllers"], spec, pulse, figures / name
+        )
+        lines += ["", f"![push thresholds, {pulse:g} s pulse](figures/{name})"]
+    return [*lines, ""]
+
+
+def _threshold_figure(found, controllers: list[str], spec, pulse: float, path: Path) -> None:
+    angle = {"+x": 0.0, "+y": 0.5 * np.pi, "-x": np.pi, "-y": 1.5 * np.pi}
+    fig, axes = plt.subplots(
+        1,
+        len(controllers),
+        figsize=(4.0 * len(controllers), 4.0),
+        subplot_kw={"projection": "polar"},
+    )
+    axes = np.atleast_1d(axes)
+    directions = sorted(spec.directions, key=angle.get)
+    for ax, c in zip(axes, controllers, strict=True):
+        for phase in spec.phases:
+            r = found[(found.controller == c) & (found.phase == phase)]
+            means = [r[r.direction == d].impulse.mean() for d in directions]
+            th = [angle[d] for d in directions]
+            ax.plot([*th, th[0]], [*means, means[0]], marker="o", label=phase)
+        ax.set_xticks([angle[d] for d in directions], directions)
+        ax.set_title(f"{c.upper()}, N s")
+    axes[-1].legend(loc="lower left", bbox_to_anchor=(0.9, -0.1), fontsize=8)
+    fig.suptitle(f"largest push survived, {pulse:g} s pulse, mean over the wearers")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def write_report(out: str | Path) -> Path:
@@ -208,8 +392,6 @@ def write_report(out: str | Path) -> Path:
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
     df = frame(rows)
-    keys = {r["key"]: r for r in rows}
-    paper = index["analysis"] == "paper"
     lines = [f"# Campaign {index['name']}", ""]
     if index.get("description"):
         lines += [index["description"], ""]
@@ -218,19 +400,12 @@ def write_report(out: str | Path) -> Path:
         f"{len(rows)} of {total} runs complete; code version {index.get('code_version', '-')}.",
         "",
     ]
-    for a in analyse(rows, index["controllers"]):
-        lines += _analysis_section(a, paper)
-        group = df.loc[(df[list(a.group)] == pd.Series(a.group)).all(axis=1)]
-        slug = _slug(a.scenario)
-        _scores_figure(group, a, figures / f"scores_{slug}.png")
-        lines += [f"![scores]({Path('figures') / f'scores_{slug}.png'})", ""]
-        run = _representative(group, a)
-        if run is not None:
-            key = next(k for k, r in keys.items() if r["task"] == {c: run[c] for c in r["task"]})
-            npz = out / "runs" / f"{key}.trace.npz"
-            if npz.exists():
-                _trace_figure(npz, run, a.scenario, figures / f"trace_{slug}.png")
-                lines += [f"![trace]({Path('figures') / f'trace_{slug}.png'})", ""]
+    if index["analysis"] == "push_threshold":
+        lines += _threshold_section(index, rows, figures)
+    elif index["sweeps"]:
+        lines += _sweep_section(df, index, figures)
+    if index["analysis"] == "paper" or not (index["sweeps"] or index.get("threshold")):
+        lines += _score_sections(df, rows, index, out, figures)
     lines += _invocations(index)
     lines += _runs_table(df)
     path = out / "report.md"

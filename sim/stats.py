@@ -130,18 +130,21 @@ class ScenarioAnalysis:
 
 def frame(rows: list[dict]) -> pd.DataFrame:
     """One row per run: its labels (``scenario``, ``wearer``, ``controller``, ``seed`` and
-    any swept key), ``fell``, ``t_fall``, ``error`` and the three scores."""
+    any swept key; a list value as its text), ``fell``, ``t_fall``, ``error``, the three
+    scores and the run's cache ``key``."""
     records = []
     for m in rows:
         outcome = m["outcome"]
+        labels = {k: str(v) if isinstance(v, list) else v for k, v in m["task"].items()}
         records.append(
-            dict(m["task"])
+            labels
             | {
                 "fell": bool(outcome["fell"] or outcome["error"]),
                 "t_fall": outcome["t_fall"],
                 "error": outcome["error"],
             }
             | {k: m["scores"][k] for k in SCORES}
+            | {"key": m.get("key")}
         )
     df = pd.DataFrame.from_records(records)
     for key in SCORES:

@@ -223,3 +223,85 @@ def test_the_most_robust_controller_is_significantly_lowest_against_both():
     tied = {"zif": base - 0.05 + noise(), "bac": base - 0.05 + noise(), "cmc": base + noise()}
     (b,) = analyse(_rows(tied), ["zif", "bac", "cmc"])
     assert b.scores[0].significant and b.scores[0].most_robust is None
+
+
+THRESHOLD = f"""
+name = "threshold"
+analysis = "push_threshold"
+scenarios = ["{SCENARIOS / "paper_free.toml"}"]
+wearers = [8]
+controllers = ["zif"]
+
+[threshold]
+directions = ["+y"]
+phases = ["late_single"]
+pulses = [0.05]
+step = 1
+force_max = 4000.0
+iterations = 3
+after = 1.0
+"""
+
+
+@pytest.mark.parametrize(
+    ("change", "names"),
+    [
+        (('directions = ["+y"]', 'directions = ["up"]'), "threshold.directions"),
+        (("iterations = 3", "iterations = 0"), "threshold.iterations"),
+        (("step = 1", "step = 99"), "threshold.step"),
+        (('analysis = "push_threshold"', 'analysis = "paper"'), "threshold"),
+    ],
+)
+def test_a_bad_threshold_table_exits_2(tmp_path, capsys, change, names):
+    spec = _spec_file(tmp_path, THRESHOLD.replace(*change))
+    assert main(["campaign", str(spec), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and names in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_push_threshold_bisects_the_force_and_resumes_from_the_cache(tmp_path):
+    from coex_ctrl.gait import plan_footsteps
+    from sim.campaign import load_results
+    from sim.experiment import gait_parameters
+    from sim.report import write_report
+    from sim.scenario import load_scenario
+    from sim.threshold import results
+
+    spec = load_campaign(_spec_file(tmp_path, THRESHOLD))
+    first = run_campaign(spec, tmp_path / "out", workers=1, progress=False)
+    assert len(first.ran) == 3 and not first.failed
+    index, rows = load_results(tmp_path / "out")
+    # the forces follow the bisection of [0, 4000] N on the outcomes
+    lo, hi, survived = 0.0, 4000.0, []
+    for m in rows:
+        assert m["task"]["force"] == 0.5 * (lo + hi)
+        ok = not m["outcome"]["fell"]
+        survived.append(ok)
+        lo, hi = (m["task"]["force"], hi) if ok else (lo, m["task"]["force"])
+    # every run is the free walk with one pelvis push along +y in step 1's late single
+    # support, simulated 1 s past the pulse
+    plan = plan_footsteps(
+        gait_parameters(load_scenario(SCENARIOS / "paper_free.toml")), (0, 0.088), (0, -0.088)
+    )
+    step = plan.steps[1]
+    start = step.t_liftoff + 0.75 * (step.t_touchdown - step.t_liftoff)
+    for task in first.tasks:
+        (push,) = task.scenario["pushes"]
+        assert push["force"] == [0.0, task.labels["force"], 0.0] and push["body"] == "pelvis"
+        assert push["start"] == pytest.approx(start) and push["duration"] == 0.05
+        assert task.scenario["duration"] == pytest.approx(start + 0.05 + 1.0)
+        assert task.scenario["push_schedule"] == "none"
+    (found,) = results(spec.threshold, rows)
+    assert found["impulse"] == pytest.approx(lo * 0.05)
+    assert found["bounded"] == (not all(survived))
+    mass = rows[0]["info"]["system_mass_kg"]
+    omega = np.sqrt(9.81 / rows[0]["com_height_mean"])
+    half_width = rows[0]["foot_half_size"][1]
+    assert found["dcm_over_half_foot"] == pytest.approx(lo * 0.05 / (mass * omega) / half_width)
+    # a second invocation replays the cache: nothing runs, the same searches come out
+    again = run_campaign(spec, tmp_path / "out", workers=1, progress=False)
+    assert again.ran == [] and sorted(again.cached) == sorted(first.ran)
+    text = write_report(tmp_path / "out").read_text()
+    assert "## Push thresholds" in text and "figures/thresholds_0_05s.png" in text
+    assert (tmp_path / "out" / "figures" / "thresholds_0_05s.png").stat().st_size > 10_000

@@ -1,0 +1,261 @@
+"""Push-threshold sweeps: the largest push a walk survives, found by bisection on the force.
+
+A campaign with a ``[threshold]`` table (``analysis = "push_threshold"``) turns each of
+its tasks (scenario x wearer x controller x sweep values x seed, :mod:`sim.campaign`)
+into searches, one per push direction, gait phase and pulse length::
+
+    [threshold]
+    directions = ["+x", "-x", "+y", "-y"]     # world axes; the walk goes along +x
+    phases = ["early_single", "late_single", "double"]
+    pulses = [0.05, 0.2]                      # pulse lengths T, s
+    step = 4                                  # the step whose phases are pushed (0: first)
+    force_max = 2000.0                        # N, the top of the bracket
+    iterations = 6                            # bisection steps: bracket / 2^6
+    after = 3.0                               # s simulated after the pulse's end
+    edge = 0.01                               # s, the pulse's lag time constant
+
+The push acts on the pelvis (at its CoM) as the paper's pulses do
+(:mod:`sim.disturbances`), from the nominal plan's time of the phase of ``step``: 25 %
+(early) or 75 % (late) into its single support, or the middle of the double support
+after its touchdown (the plan's time: a late touchdown that the phase machine waited for
+shifts the real phase by that delay). A run survives when it does not fall and its
+controller does not fail before the pulse's end plus ``after``.
+
+Each search bisects ``[0, force_max]``: the first run pushes with ``force_max / 2``;
+a survived force raises the lower bound, a fall lowers the upper one. Its result is the
+largest survived force times ``T`` (the pulse's impulse, N s, exact for the lagged pulse)
+and, as a capture measure, the jump of the DCM that impulse gives the whole system,
+``Δξ = J / (M ω)`` with ``ω = sqrt(g / z_c)`` (M the system mass, z_c the mean CoM height
+of the run), over the half-foot size along the push (half length for x, half width for
+y). A search whose every run survived is reported as at least that impulse.
+
+Every run is an ordinary cached task: the sequence of forces a search tries follows from
+the outcomes already on disk, so an interrupted sweep replays its cache and goes on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from coex_ctrl.gait import plan_footsteps
+
+__all__ = [
+    "DIRECTIONS",
+    "PHASES",
+    "Search",
+    "ThresholdSpec",
+    "parse_threshold",
+    "push_start",
+    "results",
+    "searches",
+    "summarize",
+]
+
+DIRECTIONS = {
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+}
+PHASES = ("early_single", "late_single", "double")
+GRAVITY = 9.81  # m/s^2
+
+
+@dataclass(frozen=True)
+class ThresholdSpec:
+    """The ``[threshold]`` table (see the module docstring; units there)."""
+
+    directions: list[str]
+    phases: list[str]
+    pulses: list[float]
+    step: int = 4
+    force_max: float = 2000.0
+    iterations: int = 6
+    after: float = 3.0
+    edge: float = 0.01
+
+
+@dataclass(frozen=True)
+class Search:
+    """One bisection: a campaign task's scenario pushed in one direction, phase, pulse.
+
+    Attributes:
+        labels: the task's labels plus ``direction``, ``phase``, ``pulse`` (s).
+        scenario: the task's scenario data (no push of this search yet).
+        start: the pulse's start, s.
+    """
+
+    labels: dict[str, Any]
+    scenario: dict[str, Any]
+    start: float
+
+
+class ThresholdError(ValueError):
+    """A ``[threshold]`` table that cannot be used (the message names the key)."""
+
+
+def parse_threshold(table: Any) -> ThresholdSpec:
+    """Validate the ``[threshold]`` table.
+
+    Raises:
+        ThresholdError: naming the key (``threshold.<key>``) and what was expected.
+    """
+    if not isinstance(table, dict):
+        raise ThresholdError(f"threshold: expected a table, got {table!r}")
+    fields = ThresholdSpec.__dataclass_fields__
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ThresholdError(
+            f"unknown key 'threshold.{unknown[0]}'; expected one of {sorted(fields)}"
+        )
+    for key in ("directions", "phases", "pulses"):
+        if key not in table:
+            raise ThresholdError(f"threshold.{key}: missing")
+    choices = {"directions": list(DIRECTIONS), "phases": list(PHASES)}
+    for key, allowed in choices.items():
+        value = table[key]
+        if not isinstance(value, list) or not value or any(v not in allowed for v in value):
+            raise ThresholdError(
+                f"threshold.{key}: expected a non-empty list of {allowed}, got {value!r}"
+            )
+    ranges = {
+        "pulses": (1e-3, 2.0, "s"),
+        "force_max": (1.0, 1e5, "N"),
+        "after": (0.1, 60.0, "s"),
+        "edge": (0.0, 0.5, "s"),
+    }
+    if not isinstance(table["pulses"], list) or not table["pulses"]:
+        got = table["pulses"]
+        raise ThresholdError(f"threshold.pulses: expected a non-empty list, got {got!r}")
+    for key, (lo, hi, unit) in ranges.items():
+        values = table.get(key, fields[key].default)
+        for v in values if isinstance(values, list) else [values]:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
+                raise ThresholdError(
+                    f"threshold.{key}: expected values in [{lo:g}, {hi:g}] {unit}, got {values!r}"
+                )
+    for key, lo, hi in (("step", 0, 1000), ("iterations", 1, 30)):
+        v = table.get(key, fields[key].default)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ThresholdError(f"threshold.{key}: expected an integer in [{lo}, {hi}], got {v!r}")
+    return ThresholdSpec(**{k: (list(v) if isinstance(v, list) else v) for k, v in table.items()})
+
+
+def push_start(gait: Any, step: int, phase: str) -> float:
+    """When a push of ``phase`` of ``step`` starts, on the nominal plan (s).
+
+    Args:
+        gait: :class:`coex_ctrl.gait.GaitParameters` of the walk.
+        step: the step index (0: the first step).
+        phase: one of :data:`PHASES`.
+
+    Raises:
+        ValueError: the plan has no such step (or no step after it for "double").
+    """
+    plan = plan_footsteps(gait, (0.0, gait.step_width / 2), (0.0, -gait.step_width / 2))
+    last = len(plan.steps) - (2 if phase == "double" else 1)
+    if not 0 <= step <= last:
+        raise ValueError(
+            f"threshold.step: the plan has steps 0 to {last} for {phase!r}, got {step}"
+        )
+    s = plan.steps[step]
+    if phase == "early_single":
+        return s.t_liftoff + 0.25 * (s.t_touchdown - s.t_liftoff)
+    if phase == "late_single":
+        return s.t_liftoff + 0.75 * (s.t_touchdown - s.t_liftoff)
+    return 0.5 * (s.t_touchdown + plan.steps[step + 1].t_liftoff)
+
+
+def searches(spec: ThresholdSpec, task_labels: dict, scenario: dict, gait: Any) -> list[Search]:
+    """The searches of one campaign task, in spec order (direction, phase, pulse)."""
+    out = []
+    for direction in spec.directions:
+        for phase in spec.phases:
+            start = push_start(gait, spec.step, phase)
+            for pulse in spec.pulses:
+                labels = task_labels | {"direction": direction, "phase": phase, "pulse": pulse}
+                out.append(Search(labels, scenario, start))
+    return out
+
+
+def pushed(spec: ThresholdSpec, search: Search, force: float) -> tuple[dict, dict]:
+    """The scenario data and labels of ``search``'s run with a pulse of ``force`` N."""
+    T = search.labels["pulse"]
+    data = dict(search.scenario)
+    data["pushes"] = [
+        {
+            "force": [force * c for c in DIRECTIONS[search.labels["direction"]]],
+            "start": search.start,
+            "duration": T,
+            "edge": spec.edge,
+            "body": "pelvis",
+        }
+    ]
+    data["push_schedule"] = "none"
+    data["duration"] = search.start + T + spec.after
+    return data, search.labels | {"force": force}
+
+
+def next_force(spec: ThresholdSpec, outcomes: list[bool]) -> tuple[float, float, float | None]:
+    """The bracket after the outcomes so far (True: survived) and the next force to try.
+
+    Returns:
+        ``(lo, hi, next)``: the largest survived and the smallest fallen force of the
+        bracket, N, and the next force, or None when the iterations are done.
+    """
+    lo, hi = 0.0, spec.force_max
+    for survived in outcomes:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if survived else (lo, mid)
+    return lo, hi, 0.5 * (lo + hi) if len(outcomes) < spec.iterations else None
+
+
+def summarize(spec: ThresholdSpec, labels: dict[str, Any], runs: list[dict]) -> dict[str, Any]:
+    """A finished search's result from its labels and its runs' metrics (in the order
+    they were run).
+
+    Returns:
+        The search's labels plus ``impulse`` (the largest survived impulse, N s),
+        ``bounded`` (some force made it fall), ``force`` (N), ``dcm_jump`` (m) and
+        ``dcm_over_half_foot`` (the jump over the half-foot size along the push).
+    """
+    outcomes = [_survived(m) for m in runs]
+    lo, hi, _ = next_force(spec, outcomes)
+    impulse = lo * labels["pulse"]
+    first = runs[0] if runs else {}
+    mass = first.get("info", {}).get("system_mass_kg") or math.nan
+    z = first.get("com_height_mean") or math.nan
+    jump = impulse / (mass * math.sqrt(GRAVITY / z))
+    axis = 0 if labels["direction"].endswith("x") else 1
+    half = first.get("foot_half_size", [math.nan, math.nan])[axis]
+    return labels | {
+        "force": lo,
+        "impulse": impulse,
+        "bounded": hi < spec.force_max,
+        "dcm_jump": jump,
+        "dcm_over_half_foot": jump / half,
+    }
+
+
+def _survived(metrics: dict) -> bool:
+    outcome = metrics["outcome"]
+    return not (outcome["fell"] or outcome["error"])
+
+
+def results(spec: ThresholdSpec, rows: list[dict]) -> list[dict[str, Any]]:
+    """Every finished search's :func:`summarize` from a campaign's rows (metrics with
+    their ``"task"`` labels, in the order they were run, as
+    :func:`sim.campaign.load_results` gives them); searches still running are left out."""
+    groups: dict[str, tuple[dict, list[dict]]] = {}
+    for m in rows:
+        labels = {k: v for k, v in m["task"].items() if k != "force"}
+        key = repr(sorted(labels.items()))
+        groups.setdefault(key, (labels, []))[1].append(m)
+    out = []
+    for labels, runs in groups.values():
+        if len(runs) < spec.iterations:
+            continue
+        out.append(summarize(spec, labels, runs))
+    return out
