@@ -60,6 +60,22 @@ def test_a_bad_spec_exits_2_with_one_line_before_any_run(tmp_path, capsys, chang
     assert not out.exists()  # nothing ran, nothing was written
 
 
+def test_shipped_campaigns_are_the_studies_they_name():
+    from sim.campaign import _threshold_searches
+
+    paper = tasks(load_campaign(SCENARIOS / "campaign_paper.toml"))
+    assert len(paper) == 12 * 3 * 2 and {t.scenario["duration"] for t in paper} == {20.0}
+    assert {t.scenario["controller"]["model_wearer"] for t in paper} == {"nominal"}
+    uncertainty = tasks(load_campaign(SCENARIOS / "campaign_uncertainty.toml"))
+    assert len(uncertainty) == 8 * 3 * 3
+    assert {t.scenario["wearer"] for t in uncertainty} == {"nominal"}
+    assert {t.scenario["uncertainty"]["mass_scale"] for t in uncertainty} == {
+        0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4
+    }  # fmt: skip
+    spec = load_campaign(SCENARIOS / "campaign_push_threshold.toml")
+    assert len(_threshold_searches(spec, tasks(spec))) == 3 * 12 * 4 * 3 * 2
+
+
 def test_an_unknown_sweep_key_names_the_task(tmp_path):
     text = SMALL + '\n[[sweep]]\nkey = "gait.step_length"\nvalues = [0.1, 0.9]\n'
     with pytest.raises(CampaignError, match=r"gait.step_length = 0.9: .*gait.step_length"):
