@@ -51,7 +51,6 @@ import json
 import os
 import platform
 import time
-import tomllib
 import traceback
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -64,7 +63,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from sim.scenario import ControllerSection, ScenarioError, parse_scenario
+from sim.scenario import ControllerSection, ScenarioError, parse_scenario, read_toml
 from sim.subjects import study_wearers
 from sim.threshold import (
     Search,
@@ -274,11 +273,9 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
     for k, file in enumerate(_non_empty_list(data, "scenarios")):
         path = base / str(file)
         try:
-            scenarios[path] = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise CampaignError(f"scenarios[{k}]: no such scenario file {str(path)!r}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise CampaignError(f"scenarios[{k}]: {path} is not valid TOML: {err}") from None
+            scenarios[path] = read_toml(path, CampaignError, "scenario")
+        except CampaignError as err:
+            raise CampaignError(f"scenarios[{k}]: {err}") from None
     controllers = _non_empty_list(data, "controllers")
     for k, c in enumerate(controllers):
         if c not in CONTROLLERS:
@@ -343,12 +340,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         CampaignError: with a one-line message ``"<file>: <key>: <what was expected>"``.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise CampaignError(f"{path}: no such campaign file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise CampaignError(f"{path}: not valid TOML: {err}") from None
+    data = read_toml(path, CampaignError, "campaign")
     try:
         return parse_campaign(data, path.parent, path.stem)
     except CampaignError as err:

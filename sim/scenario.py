@@ -323,6 +323,17 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     return scenario
 
 
+def read_toml(path: Path, error: type[ValueError], what: str) -> dict:
+    """The parsed TOML file ``path``; a missing or invalid file raises ``error`` with one
+    line, ``"<file>: no such <what> file"`` or ``"<file>: not valid TOML: ..."``."""
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what} file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise error(f"{path}: not valid TOML: {err}") from None
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
 
@@ -330,12 +341,7 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: with a one-line message ``"<file>: <key>: <what was expected>"``.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    data = read_toml(path, ScenarioError, "scenario")
     try:
         return parse_scenario(data, path.stem)
     except ScenarioError as err:
