@@ -98,7 +98,7 @@ _NOT_RUN = {"campaign.py", "cli.py", "report.py", "stats.py", "threshold.py", "v
 _LIBRARIES = ("mujoco", "numpy", "numba", "daqp", "qpsolvers", "osqp", "proxsuite", "scipy")
 # The series of a run kept in its .trace.npz (100 Hz; sim.trace.Trace), and the
 # controller's diagnostics kept with them when it publishes them.
-TRACE_SERIES = ("t", "zmp", "zmp_ref", "com", "com_ref", "torso_pitch_rate")
+TRACE_SERIES = ("t", "zmp", "zmp_ref", "com", "com_ref", "torso_pitch_rate", "push_force")
 TRACE_DIAGNOSTICS = ("phase", "plan_offset", "landing_error")
 
 
@@ -504,6 +504,24 @@ def machine() -> str:
     )
 
 
+def source_commit() -> str:
+    """The git commit of the source tree (``"+ changes"`` when it has uncommitted ones),
+    or ``"-"`` outside a git checkout."""
+    import subprocess
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(REPO), *args], capture_output=True, text=True, check=True
+        ).stdout.strip()
+
+    try:
+        commit = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.CalledProcessError):
+        return "-"
+    return f"{commit} + changes" if dirty else commit
+
+
 def _write_index(out: Path, spec: CampaignSpec, all_tasks: list[Task], extra: dict) -> None:
     index = {
         "name": spec.name,
@@ -703,6 +721,7 @@ def run_campaign(
     invocation = {
         "finished": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "machine": machine(),
+        "commit": source_commit(),
         "executor": executor.describe(),
         "ran": len(ran),
         "cached": len(cached),

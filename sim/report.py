@@ -43,7 +43,9 @@ from sim.threshold import results as threshold_results  # noqa: E402
 
 __all__ = ["write_report"]
 
-SCORED_FROM = 4.0  # s, the paper's scoring window starts here (sim.metrics.paper_scores)
+# The stretch of a run the trace figure shows: three strides from 5 s (the scoring starts
+# at 4 s, sim.metrics.paper_scores; the pushed walk's first two pushes fall in it).
+TRACE_WINDOW = (5.0, 8.6)  # s
 
 
 def _num(x: float | None, spec: str = ".4f") -> str:
@@ -147,7 +149,7 @@ def _representative(df, a: ScenarioAnalysis) -> dict | None:
 def _trace_figure(npz: Path, run: dict, scenario: str, path: Path) -> None:
     data = np.load(npz)
     t = data["t"]
-    keep = t >= SCORED_FROM
+    keep = (t >= TRACE_WINDOW[0]) & (t <= TRACE_WINDOW[1])
     fig, axes = plt.subplots(3, 1, figsize=(9, 6.6), sharex=True)
     for ax, axis, label in ((axes[0], 0, "x"), (axes[1], 1, "y")):
         ax.plot(t[keep], data["zmp"][keep, axis], lw=0.9, label="measured ZMP")
@@ -157,6 +159,18 @@ def _trace_figure(npz: Path, run: dict, scenario: str, path: Path) -> None:
     axes[2].plot(t[keep], data["torso_pitch_rate"][keep], lw=0.9, label="torso pitch rate")
     axes[2].axhline(0.0, color="k", lw=0.6, ls="--", label="reference (upright)")
     axes[2].set_ylabel("pitch rate, rad/s")
+    if "push_force" in data.files:  # shade the pushes
+        pushing = np.linalg.norm(data["push_force"], axis=1) > 1.0
+        for ax in axes:
+            ax.fill_between(
+                t[keep],
+                0,
+                1,
+                where=pushing[keep],
+                transform=ax.get_xaxis_transform(),
+                color="0.85",
+                label=None,
+            )
     axes[2].set_xlabel("t, s")
     axes[2].legend(loc="upper left", fontsize=8)
     fig.suptitle(
@@ -172,12 +186,13 @@ def _invocations(index: dict) -> list[str]:
     lines = [
         "## Invocations",
         "",
-        "| finished | machine | executor | ran | cached | failed | wall time |",
-        "|---|---|---|---|---|---|---|",
+        "| finished | commit | machine | executor | ran | cached | failed | wall time |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for inv in index.get("invocations", []):
         lines.append(
-            f"| {inv['finished']} | {inv['machine']} | {inv['executor']} | {inv['ran']} | "
+            f"| {inv['finished']} | {inv.get('commit', '-')} | {inv['machine']} | "
+            f"{inv['executor']} | {inv['ran']} | "
             f"{inv['cached']} | {len(inv['failed'])} | {inv['wall_time_s'] / 60:.1f} min |"
         )
     return [*lines, ""]

@@ -109,8 +109,9 @@ class ScenarioAnalysis:
         return not self.falls
 
     def verdict(self) -> str:
-        """The paper's claim checked: do all walk, and which controller is the most
-        robust on which score."""
+        """The paper's claim checked (all walk, and ZIF is significantly the most robust):
+        do all walk, which controller is the most robust on which score, and whether ZIF
+        is."""
         walk = (
             f"all {self.runs} runs walk to the end"
             if self.all_walk
@@ -122,10 +123,20 @@ class ScenarioAnalysis:
             if s.most_robust:
                 parts.append(f"{s.most_robust.upper()} is significantly the most robust on {name}")
             elif s.significant:
-                parts.append(f"the controllers differ on {name} but none is lowest against all")
+                lowest = min(s.summary, key=lambda c: s.summary[c][0])
+                parts.append(
+                    f"the controllers differ on {name} (ANOVA), but none is significantly "
+                    f"below both others ({lowest.upper()} lowest on average)"
+                )
             else:
                 parts.append(f"no significant difference on {name}")
-        return f"{walk}; " + "; ".join(parts) + "."
+        zif = [SCORES[s.score][0] for s in self.scores if s.most_robust == "zif"]
+        claim = (
+            f"the paper's claim that ZIF is the most robust holds on {', '.join(zif)}"
+            if zif
+            else "the paper's claim that ZIF is the most robust is not reproduced on any score"
+        )
+        return f"{walk}; " + "; ".join(parts) + f". {claim[0].upper()}{claim[1:]}."
 
 
 def frame(rows: list[dict]) -> pd.DataFrame:
