@@ -52,6 +52,31 @@ def row(metrics: dict, series: np.lib.npyio.NpzFile) -> dict:
     }
 
 
+def run(
+    walks: list[str],
+    wearers: list[int],
+    controllers: list[str],
+    duration: float,
+    workers: int | None,
+    out: str | Path,
+) -> list[dict]:
+    """Run (or find in the cache under ``out``) the walks; one :func:`row` per run."""
+    spec = parse_campaign(
+        {
+            "name": "paper_runs",
+            "scenarios": [f"{WALKS[w]}.toml" for w in walks],
+            "wearers": wearers,
+            "controllers": controllers,
+            "set": {"duration": duration},
+        },
+        SCENARIOS,
+    )
+    run_campaign(spec, out, workers)
+    _, results = load_results(out)
+    runs = Path(out) / "runs"
+    return [row(m, np.load(runs / f"{m['key']}.trace.npz")) for m in results]
+
+
 def _fmt(value: float | None, spec: str) -> str:
     return "-" if value is None or not np.isfinite(value) else format(value, spec)
 
@@ -65,20 +90,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--out", default="out/paper_runs")
     args = parser.parse_args()
-    spec = parse_campaign(
-        {
-            "name": "paper_runs",
-            "scenarios": [f"{WALKS[w]}.toml" for w in args.walks],
-            "wearers": args.wearers,
-            "controllers": args.controllers,
-            "set": {"duration": args.duration},
-        },
-        SCENARIOS,
-    )
-    run_campaign(spec, args.out, args.workers)
-    _, results = load_results(args.out)
-    runs = Path(args.out) / "runs"
-    rows = [row(m, np.load(runs / f"{m['key']}.trace.npz")) for m in results]
+    rows = run(args.walks, args.wearers, args.controllers, args.duration, args.workers, args.out)
     rows.sort(key=lambda r: (r["walk"], r["controller"], r["wearer"]))
     print(
         "| walk | controller | wearer | fall | QP failed / skipped ticks | x_ZMP p2p m "

@@ -234,8 +234,8 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
 
 
 def test_paper_run_writes_its_metrics(tmp_path) -> None:
-    """benchmarks/paper_runs.py's unit of work: one walk, one wearer, one controller, its
-    metrics JSON written and the row's values read from it."""
+    """benchmarks/paper_runs.py on one walk, one wearer, one controller: its metrics JSON
+    written (through the campaign's cache) and the row's values read from it."""
     import importlib.util
     import json
     from pathlib import Path
@@ -244,8 +244,9 @@ def test_paper_run_writes_its_metrics(tmp_path) -> None:
     spec = importlib.util.spec_from_file_location("paper_runs", path)
     paper_runs = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(paper_runs)
-    row = paper_runs.one_run("push", 2, "cmc", 3.0, str(tmp_path))
-    metrics = json.loads((tmp_path / "push_cmc_w2.metrics.json").read_text())
+    (row,) = paper_runs.run(["push"], [2], ["cmc"], 3.0, 1, tmp_path)
+    (path,) = (tmp_path / "runs").glob("*.metrics.json")
+    metrics = json.loads(path.read_text())
     assert metrics["info"]["controller"] == "cmc" and metrics["info"]["wearer"] == 2
     assert row["walk"] == "push" and row["controller"] == "cmc" and row["wearer"] == 2
     assert row["fell"] is None and row["qp_failed"] == 0  # 3 s: stance and the first step
