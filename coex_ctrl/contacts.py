@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from coex_ctrl.kinematics import Kinematics
 from coex_ctrl.spatial import skew
@@ -77,20 +78,17 @@ class FlatFootContact:
 
     def ramp_to(self, target: float) -> None:
         """Start ramping the weight towards ``target`` (0: remove, 1: add)."""
-        self._target = float(np.clip(target, 0.0, 1.0))
+        self._target = min(max(float(target), 0.0), 1.0)
 
     def advance(self, dt: float) -> None:
         """Move the weight towards its target by ``dt / ramp_time``."""
         step = dt / self.ramp_time if self.ramp_time > 0 else 1.0
-        self.weight = float(
-            np.clip(self.weight + np.clip(self._target - self.weight, -step, step), 0, 1)
-        )
+        change = min(max(self._target - self.weight, -step), step)
+        self.weight = min(max(self.weight + change, 0.0), 1.0)
 
     def force_jacobian(self, kin: Kinematics) -> np.ndarray:
         """(12, nv) stacked corner Jacobians (world, linear): generalized force is ``Jᵀ f``."""
-        R, J = kin.rot[self.frame], kin.J[self.frame]
-        rows = [J[:3] - skew(R @ c) @ J[3:] for c in self.corners]
-        return np.vstack(rows)
+        return _corner_jacobians(kin.rot[self.frame], kin.J[self.frame], self.corners)
 
     def force_constraints(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(C, lower, upper)`` on the 12 corner forces: pyramid and normal bounds.
@@ -98,13 +96,39 @@ class FlatFootContact:
         Returns 5 rows per corner: two pyramid pairs as ``-inf <= (t ∓ k n) · f <= 0`` and
         ``f_min w <= n · f <= f_max w`` with ``k = mu / sqrt(2)`` and ``w`` the ramp weight.
         """
-        R = kin.rot[self.frame]
-        t1, t2, n = R[:, 0], R[:, 1], R[:, 2]
-        k = self.mu / np.sqrt(2.0)
-        block = np.vstack((t1 - k * n, -t1 - k * n, t2 - k * n, -t2 - k * n, n))
-        C = np.zeros((20, 12))
-        for i in range(4):
-            C[5 * i : 5 * i + 5, 3 * i : 3 * i + 3] = block
-        lower, upper = np.full(20, -np.inf), np.zeros(20)
-        lower[4::5], upper[4::5] = self.f_min * self.weight, self.f_max * self.weight
-        return C, lower, upper
+        return _pyramid_rows(
+            kin.rot[self.frame],
+            self.mu / np.sqrt(2.0),
+            self.f_min * self.weight,
+            self.f_max * self.weight,
+        )
+
+
+@njit(cache=True)
+def _corner_jacobians(R: np.ndarray, J: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Rows ``J_lin - s(R c_k) J_ang`` of the four corners ``c_k`` (sole frame), stacked."""
+    out = np.empty((12, J.shape[1]))
+    for k in range(4):
+        out[3 * k : 3 * k + 3] = J[:3] - skew(R @ corners[k]) @ J[3:]
+    return out
+
+
+@njit(cache=True)
+def _pyramid_rows(R: np.ndarray, k: float, f_low: float, f_high: float):
+    """The 20 rows of :meth:`FlatFootContact.force_constraints` for a sole with axes ``R``
+    (tangents t1, t2 and normal n its columns) and ``k = mu / sqrt(2)``."""
+    t1, t2, n = R[:, 0], R[:, 1], R[:, 2]
+    block = np.empty((5, 3))
+    block[0], block[1], block[2], block[3], block[4] = (
+        t1 - k * n,
+        -t1 - k * n,
+        t2 - k * n,
+        -t2 - k * n,
+        n,
+    )
+    C = np.zeros((20, 12))
+    lower, upper = np.full(20, -np.inf), np.zeros(20)
+    for i in range(4):
+        C[5 * i : 5 * i + 5, 3 * i : 3 * i + 3] = block
+        lower[5 * i + 4], upper[5 * i + 4] = f_low, f_high
+    return C, lower, upper

@@ -221,14 +221,21 @@ def _residual(
     return eq, viol.max() if len(viol) else 0.0, active
 
 
+@njit(cache=True)
 def _unit_rows(
     A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A level's rows scaled to unit length; zero rows (constants) dropped."""
-    na, nc = np.linalg.norm(A, axis=1), np.linalg.norm(C, axis=1)
-    ka, kc = na > ROW_TOL, nc > ROW_TOL
+    na, nc = np.sqrt(np.sum(A * A, axis=1)), np.sqrt(np.sum(C * C, axis=1))
+    ka, kc = np.flatnonzero(na > ROW_TOL), np.flatnonzero(nc > ROW_TOL)
     na, nc = na[ka], nc[kc]
-    return A[ka] / na[:, None], b[ka] / na, C[kc] / nc[:, None], lower[kc] / nc, upper[kc] / nc
+    return (
+        A[ka] / np.expand_dims(na, 1),
+        b[ka] / na,
+        C[kc] / np.expand_dims(nc, 1),
+        lower[kc] / nc,
+        upper[kc] / nc,
+    )
 
 
 @njit(cache=True)

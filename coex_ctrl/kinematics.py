@@ -212,15 +212,9 @@ def compute(
     """
     q = model.check_q(q)
     v = model.check_vector(v, "v", model.nv)
-    names = model.frame_names if frames is None else list(frames)
-    placements = [model.frame(name) for name in names]
+    names = tuple(model.frames if frames is None else frames)
     links = _table_one(tree(model), q, v)
-    pos, rot, J, Jdot_v = _frames(
-        links,
-        np.array([f.link for f in placements], dtype=np.int64),
-        np.array([f.rotation for f in placements]).reshape(-1, 3, 3),
-        np.array([f.position for f in placements]).reshape(-1, 3),
-    )
+    pos, rot, J, Jdot_v = _frames(links, *model.frame_arrays(names))
     return Kinematics(
         dict(zip(names, pos, strict=True)),
         dict(zip(names, rot, strict=True)),

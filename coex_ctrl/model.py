@@ -105,6 +105,7 @@ class RobotModel:
     gravity: np.ndarray
     qpos0: np.ndarray
     total_mass: float = field(init=False)
+    _frame_arrays: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "total_mass", float(self.mass.sum()))
@@ -161,6 +162,21 @@ class RobotModel:
             bad = np.flatnonzero(~np.isfinite(arr))
             raise ValueError(f"{name} has non-finite entries at indices {bad.tolist()}")
         return arr
+
+    def frame_arrays(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The frames ``names`` as arrays ``(link, rotation, position)``: (k,) link indices,
+        (k, 3, 3) rotations link <- frame and (k, 3) origins in link coordinates, m.
+        Built once per tuple of names; ValueError on an unknown frame."""
+        arrays = self._frame_arrays.get(names)
+        if arrays is None:
+            frames = [self.frame(name) for name in names]
+            arrays = (
+                np.array([f.link for f in frames], dtype=np.int64),
+                np.array([f.rotation for f in frames], dtype=float).reshape(-1, 3, 3),
+                np.array([f.position for f in frames], dtype=float).reshape(-1, 3),
+            )
+            self._frame_arrays[names] = arrays
+        return arrays
 
     def frame(self, name: str) -> Frame:
         """The frame called ``name``, else ValueError listing the known frames."""

@@ -54,7 +54,9 @@ class TaskContext:
 
     def motion_rows(self, J: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``[J 0] x = rhs``: rows acting on ``v̇`` only."""
-        return np.hstack((J, np.zeros((J.shape[0], self.n_forces)))), rhs
+        rows = np.zeros((J.shape[0], J.shape[1] + self.n_forces))
+        rows[:, : J.shape[1]] = J
+        return rows, rhs
 
 
 def _mask(mask: tuple[bool, ...] | None, size: int) -> np.ndarray:
@@ -103,8 +105,9 @@ class FramePoseTask:
         J = ctx.kin.J[self.frame]
         e = self.error(ctx.kin)
         twist = J @ ctx.v
-        kp = np.repeat([self.kp_position, self.kp_orientation], 3)
-        kd = np.repeat([self.kd_position, self.kd_orientation], 3)
+        kp, kd = np.empty(6), np.empty(6)
+        kp[:3], kp[3:] = self.kp_position, self.kp_orientation
+        kd[:3], kd[3:] = self.kd_position, self.kd_orientation
         a_des = self.acceleration + kp * e + kd * (self.velocity - twist)
         m = _mask(self.mask, 6)
         return ctx.motion_rows(J[m], (a_des - ctx.kin.Jdot_v[self.frame])[m])

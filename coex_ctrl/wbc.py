@@ -191,51 +191,42 @@ class WholeBodyQP:
         """Level 0 and the stacked corner-force Jacobian ``J_c`` (12 per active sole, nv)."""
         nv, nj = self.model.nv, self.model.nv - 6
         n_f = 12 * len(active)
-        Jc = (
-            np.vstack([self.contacts[c].force_jacobian(kin) for c in active])
-            if active
-            else np.zeros((0, nv))
-        )
+        Jc = np.empty((n_f, nv))
+        for k, c in enumerate(active):
+            Jc[12 * k : 12 * (k + 1)] = self.contacts[c].force_jacobian(kin)
         Jf = FORCE_UNIT * Jc  # generalized force per unit force variable
-        # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
-        eq_rows = [np.hstack((M[:6], -Jf[:, :6].T))]
-        eq_rhs = [-h[:6]]
         # Stance soles (not those being released): J_s v̇ = -J̇_s v, made consistent.
         held = [c for c in active if not self.contacts[c].releasing]
         if held:
             slack = self.sole_spacing_slack and all(self.contacts[c].weight == 1.0 for c in held)
             Js, drift = stance_rows([kin.J[c] for c in held], [kin.Jdot_v[c] for c in held], slack)
-            eq_rows.append(np.hstack((Js, np.zeros((Js.shape[0], n_f)))))
-            eq_rhs.append(consistent_rhs(Js, -drift - self.sole_damping * (Js @ v)))
+        else:
+            Js, drift = np.zeros((0, nv)), np.zeros(0)
+        A = np.zeros((6 + len(Js), nv + n_f))
+        b = np.empty(len(A))
+        # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
+        A[:6, :nv], A[:6, nv:] = M[:6], -Jf[:, :6].T
+        b[:6] = -h[:6]
+        A[6:, :nv] = Js
+        b[6:] = consistent_rhs(Js, -drift - self.sole_damping * (Js @ v)) if held else 0.0
+        C = np.zeros((2 * nj + 20 * len(active), nv + n_f))
+        lower, upper = np.empty(len(C)), np.empty(len(C))
         # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
-        torque = np.hstack((M[6:], -Jf[:, 6:].T))
-        C_rows = [torque]
-        lower = [-self.model.tau_limit - h[6:]]
-        upper = [self.model.tau_limit - h[6:]]
+        C[:nj, :nv], C[:nj, nv:] = M[6:], -Jf[:, 6:].T
+        lower[:nj], upper[:nj] = -self.model.tau_limit - h[6:], self.model.tau_limit - h[6:]
         # Joint limits over the horizon T: q + q̇ T + ½ q̈ T² within range.
         T = self.horizon
         q_j, qd_j = q[7:], v[6:]
-        lo_acc = 2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2
-        hi_acc = 2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2
-        C_rows.append(np.hstack((np.zeros((nj, 6)), np.eye(nj), np.zeros((nj, n_f)))))
-        lower.append(lo_acc)
-        upper.append(hi_acc)
+        C[nj : 2 * nj, 6:nv] = np.eye(nj)
+        lower[nj : 2 * nj] = 2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2
+        upper[nj : 2 * nj] = 2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2
         # Friction pyramids and normal-force bounds.
         for k, c in enumerate(active):
+            rows = slice(2 * nj + 20 * k, 2 * nj + 20 * (k + 1))
             Cf, lf, uf = self.contacts[c].force_constraints(kin)
-            block = np.zeros((Cf.shape[0], nv + n_f))
-            block[:, nv + 12 * k : nv + 12 * (k + 1)] = Cf
-            C_rows.append(block)
-            lower.append(lf / FORCE_UNIT)
-            upper.append(uf / FORCE_UNIT)
-        level = hqp.Level(
-            np.vstack(eq_rows),
-            np.concatenate(eq_rhs),
-            np.vstack(C_rows),
-            np.concatenate(lower),
-            np.concatenate(upper),
-            name="physics",
-        )
+            C[rows, nv + 12 * k : nv + 12 * (k + 1)] = Cf
+            lower[rows], upper[rows] = lf / FORCE_UNIT, uf / FORCE_UNIT
+        level = hqp.Level(A, b, C, lower, upper, name="physics")
         return level, Jc
 
     def solve(

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from coex_ctrl.interface import FootSensor, State
 from coex_ctrl.spatial import cross
@@ -69,32 +70,55 @@ def foot_contacts(
     normal pointing from geom1 to geom2; that force acts on geom2 (and its opposite on
     geom1).
     """
-    force = {name: np.zeros(3) for name in foot_geoms}
-    torque = {name: np.zeros(3) for name in foot_geoms}
-    count = dict.fromkeys(foot_geoms, 0)
     geom_to_foot = {g: name for name, g in foot_geoms.items()}
-    local = np.zeros(6)
-    for i in range(d.ncon):
-        c = d.contact[i]
-        sign = 0.0
-        if c.geom2 in geom_to_foot:
-            name, sign = geom_to_foot[c.geom2], 1.0
-        elif c.geom1 in geom_to_foot:
-            name, sign = geom_to_foot[c.geom1], -1.0
-        else:
-            continue
-        mujoco.mj_contactForce(m, d, i, local)
-        f_world = sign * (c.frame.reshape(3, 3).T @ local[:3])
-        origin = d.site_xpos[sole_sites[name]]
-        force[name] += f_world
-        torque[name] += cross(c.pos - origin, f_world)
-        count[name] += 1
-    out = {}
+    ids: dict[str, list[int]] = {name: [] for name in foot_geoms}
+    signs: dict[str, list[float]] = {name: [] for name in foot_geoms}
+    for i, (g1, g2) in enumerate(
+        zip(d.contact.geom1.tolist(), d.contact.geom2.tolist(), strict=True)
+    ):
+        if g2 in geom_to_foot:  # the force acts on geom2
+            ids[geom_to_foot[g2]].append(i)
+            signs[geom_to_foot[g2]].append(1.0)
+        elif g1 in geom_to_foot:  # its opposite on geom1
+            ids[geom_to_foot[g1]].append(i)
+            signs[geom_to_foot[g1]].append(-1.0)
+    local, out = np.zeros(6), {}
     for name in foot_geoms:
-        R = d.site_xmat[sole_sites[name]].reshape(3, 3)
-        wrench = np.concatenate((R.T @ force[name], R.T @ torque[name]))
-        out[name] = ContactReading(force[name], wrench, count[name])
+        f_local = np.empty((len(ids[name]), 3))
+        for k, i in enumerate(ids[name]):
+            mujoco.mj_contactForce(m, d, i, local)
+            f_local[k] = local[:3]
+        site = sole_sites[name]
+        force, wrench = _sole_wrench(
+            np.array(signs[name]),
+            d.contact.frame[ids[name]].reshape(-1, 3, 3),
+            f_local,
+            d.contact.pos[ids[name]],
+            d.site_xpos[site],
+            d.site_xmat[site].reshape(3, 3),
+        )
+        out[name] = ContactReading(force, wrench, len(ids[name]))
     return out
+
+
+@njit(cache=True)
+def _sole_wrench(
+    sign: np.ndarray,
+    frame: np.ndarray,
+    f_local: np.ndarray,
+    pos: np.ndarray,
+    origin: np.ndarray,
+    R: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The world force and the sole-frame wrench ``[force; torque]`` about ``origin`` of
+    contact forces ``sign_k frame_kᵀ f_local_k`` (contact frames: rows the normal and
+    tangents, world axes) applied at ``pos_k``; R: sole axes in world."""
+    force, torque = np.zeros(3), np.zeros(3)
+    for k in range(len(sign)):
+        f_world = sign[k] * (frame[k].T @ f_local[k])
+        force += f_world
+        torque += cross(pos[k] - origin, f_world)
+    return force, np.concatenate((R.T @ force, R.T @ torque))
 
 
 def zmp_on_ground(

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sim.convention import v_from_qvel
-from sim.sensors import SensorConfig, Sensors, zmp_on_ground
+from sim.sensors import SensorConfig, Sensors, foot_contacts, zmp_on_ground
 from sim.subjects import study_wearer
 from sim.world import build_world, standing_pose
 
@@ -36,6 +36,28 @@ def test_default_sensors_are_exact(settled) -> None:
     np.testing.assert_allclose(state.v, v_from_qvel(d.qpos, d.qvel))
     assert state.t == d.time
     assert all(foot.contact for foot in state.feet.values())
+
+
+def test_foot_wrenches_match_mujocos_external_body_wrenches(settled) -> None:
+    """Each foot's summed contact wrench equals MuJoCo's ``cfrc_ext`` of the foot body
+    (``mj_rnePostConstraint``: [torque; force] in world axes about the subtree CoM of the
+    body's root), moved to the sole site and rotated into its frame."""
+    m, d = settled.model, mujoco.MjData(settled.model)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = settled.data.qpos, settled.data.qvel, settled.data.ctrl
+    mujoco.mj_forward(m, d)
+    mujoco.mj_rnePostConstraint(m, d)
+    readings = foot_contacts(m, d, settled.foot_geoms, settled.sole_sites)
+    for name, geom in settled.foot_geoms.items():
+        body = m.geom_bodyid[geom]
+        torque_c, force = d.cfrc_ext[body, :3], d.cfrc_ext[body, 3:]
+        site = settled.sole_sites[name]
+        centre = d.subtree_com[m.body_rootid[body]]
+        torque = torque_c + np.cross(centre - d.site_xpos[site], force)
+        R = d.site_xmat[site].reshape(3, 3)
+        expected = np.concatenate((R.T @ force, R.T @ torque))
+        assert readings[name].n_points > 0
+        np.testing.assert_allclose(readings[name].force_world, force, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(readings[name].wrench_sole, expected, rtol=1e-9, atol=1e-9)
 
 
 def test_foot_cop_lies_under_the_foot_and_zmp_between_the_feet(settled) -> None:
