@@ -221,10 +221,33 @@ def compute_all_terms(
     ``computeAllTerms``)."""
     q = model.check_q(q)
     v = model.check_vector(v, "v", model.nv)
-    fw = _forward(model, q, v)
-    C, G = _mne(model, fw)
-    AG = _centroidal(model, fw, q, v) if centroidal else None
-    return AllTerms(_mass_matrix(model, fw), C, G, AG)
+    M, C, G, A_G, Adot_v = _all_terms(
+        tree(model), model.gravity, model.inertia, model.armature, q, v, centroidal
+    )
+    return AllTerms(M, C, G, (A_G, Adot_v) if centroidal else None)
+
+
+@njit(cache=True)
+def _all_terms(
+    tree: tuple,
+    gravity: np.ndarray,
+    inertia: np.ndarray,
+    armature: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    centroidal: bool,
+) -> tuple:
+    """:func:`compute_all_terms` in one compiled call: ``(M, C, G, A_G, Ȧ_G v)``, the last
+    two zero unless ``centroidal``."""
+    parent = tree[0]
+    Xup, S, J, g, vel, Jdot = _forward_pass(tree, gravity, q, v, True)
+    C, G = _mne_terms(parent, inertia, Xup, S, J, g, vel, Jdot)
+    M = _kinetic_energy_matrix(inertia, J, armature)
+    if centroidal:
+        A_G, Adot_v = _centroidal_momentum(parent, inertia, Xup, J, Jdot, vel, q, v)
+    else:
+        A_G, Adot_v = np.zeros((6, len(v))), np.zeros(6)
+    return M, C, G, A_G, Adot_v
 
 
 def mass_and_mne(
@@ -259,12 +282,27 @@ def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
 
 def _mne(model: RobotModel, fw: _ForwardPass) -> tuple[np.ndarray, np.ndarray]:
     """Table IV lines 10-26 on a forward pass with velocities."""
+    return _mne_terms(model.parent, model.inertia, fw.Xup, fw.S, fw.J, fw.g, fw.vel, fw.Jdot)
+
+
+@njit(cache=True)
+def _mne_terms(
+    parent: np.ndarray,
+    inertia: np.ndarray,
+    Xup: np.ndarray,
+    S: np.ndarray,
+    J: np.ndarray,
+    g: np.ndarray,
+    vel: np.ndarray,
+    Jdot: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_mne` on the forward pass's arrays."""
     # Line 10: M_1,i = (v_i ×* I_i J_i) + I_i J̇_i and f_g,i = I_i g_i (line 12 for the base).
-    M1 = _velocity_product_matrices(model.inertia, fw.J, fw.Jdot, fw.vel)
-    # Lines 13-21: M_2,λ = M_1,λ + Σ ^λX_i^* M_2,i (f_g in _gravity).
-    M2 = _backward(model, fw, M1)
+    M1 = _velocity_product_matrices(inertia, J, Jdot, vel)
+    # Lines 13-21: M_2,λ = M_1,λ + Σ ^λX_i^* M_2,i (f_g in _gravity_terms).
+    M2 = _sum_to_base(parent, Xup, M1)
     # Lines 23-26: C = [k_fb; C_r], G = [f_fb,g; G_r].
-    return _generalized(model, fw, M2), _gravity(model, fw)
+    return _project(J[0], S, M2), _gravity_terms(parent, inertia, Xup, S, J, g)
 
 
 @njit(cache=True)
@@ -279,9 +317,23 @@ def _velocity_product_matrices(
 
 
 def _gravity(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+    return _gravity_terms(model.parent, model.inertia, fw.Xup, fw.S, fw.J, fw.g)
+
+
+@njit(cache=True)
+def _gravity_terms(
+    parent: np.ndarray,
+    inertia: np.ndarray,
+    Xup: np.ndarray,
+    S: np.ndarray,
+    J: np.ndarray,
+    g: np.ndarray,
+) -> np.ndarray:
     """G of Table IV: f_g,i = I_i g_i (line 10), summed to the base (line 21), projected."""
-    f_g = (model.inertia @ fw.g[:, :, None])[:, :, 0]
-    return _generalized(model, fw, _backward(model, fw, f_g))
+    f_g = np.empty((len(parent), 6, 1))
+    for i in range(len(parent)):
+        f_g[i, :, 0] = inertia[i] @ g[i]
+    return _project(J[0], S, _sum_to_base(parent, Xup, f_g))[:, 0]
 
 
 def generalized_gravity(model: RobotModel, q: np.ndarray) -> np.ndarray:

@@ -73,9 +73,8 @@ def foot_contacts(
     geom_to_foot = {g: name for name, g in foot_geoms.items()}
     ids: dict[str, list[int]] = {name: [] for name in foot_geoms}
     signs: dict[str, list[float]] = {name: [] for name in foot_geoms}
-    for i, (g1, g2) in enumerate(
-        zip(d.contact.geom1.tolist(), d.contact.geom2.tolist(), strict=True)
-    ):
+    contact = d.contact  # one view of MuJoCo's contact array (each access builds one)
+    for i, (g1, g2) in enumerate(zip(contact.geom1.tolist(), contact.geom2.tolist(), strict=True)):
         if g2 in geom_to_foot:  # the force acts on geom2
             ids[geom_to_foot[g2]].append(i)
             signs[geom_to_foot[g2]].append(1.0)
@@ -91,9 +90,9 @@ def foot_contacts(
         site = sole_sites[name]
         force, wrench = _sole_wrench(
             np.array(signs[name]),
-            d.contact.frame[ids[name]].reshape(-1, 3, 3),
+            contact.frame[ids[name]].reshape(-1, 3, 3),
             f_local,
-            d.contact.pos[ids[name]],
+            contact.pos[ids[name]],
             d.site_xpos[site],
             d.site_xmat[site].reshape(3, 3),
         )
