@@ -490,6 +490,61 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
     return solution.x if _found(solution) else None
 
 
+def _stacked(parts: list) -> tuple:
+    """The levels' parts stacked, with row offsets: ``(A, b, C, lower, upper, a_rows,
+    c_rows)``, level k's equality rows ``a_rows[k]:a_rows[k + 1]`` (one compiled
+    signature for any number of levels)."""
+    a_rows = np.cumsum([0] + [len(p[1]) for p in parts])
+    c_rows = np.cumsum([0] + [len(p[3]) for p in parts])
+    return (
+        *(np.ascontiguousarray(np.concatenate([p[i] for p in parts])) for i in range(5)),
+        a_rows,
+        c_rows,
+    )
+
+
+@njit(cache=True)
+def _levels_until_qp(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    a_rows: np.ndarray,
+    c_rows: np.ndarray,
+    dampings: np.ndarray,
+    k: int,
+    x: np.ndarray,
+    Z: np.ndarray,
+    G_held: np.ndarray,
+    h_held: np.ndarray,
+):
+    """Levels ``k, k + 1, …`` of the cascade (:func:`_solve_cascade`; the levels stacked
+    by :func:`_stacked`) for as long as each level's least-squares step meets every
+    inequality, in one compiled call.
+
+    Returns the index of the first level whose QP must be solved (the number of levels
+    when none is left, or when no freedom is), the cascade's state ``(x, Z, G_held,
+    h_held)`` after the levels before it, and that level's null space and QP
+    (:func:`_level_qp`).
+    """
+    n_levels = len(a_rows) - 1
+    while k < n_levels and Z.shape[1] > 0:
+        ea, eb, ca, cb = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
+        A_k, C_k = np.ascontiguousarray(A[ea:eb]), np.ascontiguousarray(C[ca:cb])
+        lower_k, upper_k = lower[ca:cb].copy(), upper[ca:cb].copy()
+        z, N, V, hessian, q, G, h_own, h_hz = _level_qp(
+            A_k, b[ea:eb].copy(), C_k, lower_k, upper_k, Z, x, G_held, h_held, dampings[k]
+        )
+        if V.size:
+            return k, x, Z, G_held, h_held, N, V, hessian, q, G, h_own, h_hz
+        x = x + Z @ z
+        Z, G_held, h_held = _fix_level(A_k, C_k, lower_k, upper_k, Z, N, x, G_held, h_held)
+        k += 1
+    empty, none = np.zeros((0, 0)), np.zeros(0)
+    return n_levels, x, Z, G_held, h_held, empty, empty, none, none, empty, none, none
+
+
 def _solve_cascade(
     parts: list, dampings: list[float], n: int, solver: str
 ) -> tuple[np.ndarray, str]:
@@ -500,47 +555,49 @@ def _solve_cascade(
     and the satisfied inequality rows of the levels above, posed in the basis of the
     level's singular vectors (:func:`_level_qp`), where its Hessian is diagonal, for every
     back-end. When the minimum-norm least-squares step already satisfies every
-    inequality, it is a solution of that QP and no QP is solved.
+    inequality, it is a solution of that QP and no QP is solved: the levels run compiled
+    up to the next one that needs its QP (:func:`_levels_until_qp`).
     """
-    x = np.zeros(n)
-    Z = np.eye(n)
+    stacked, dampings = _stacked(parts), np.asarray(dampings, dtype=float)
+    x, Z = np.zeros(n), np.eye(n)
     G_held, h_held = np.zeros((0, n)), np.zeros(0)
     skipped: list[int] = []
-    for k, (A, b, C, lower, upper) in enumerate(parts):
-        r = Z.shape[1]
-        if r == 0:
-            break
-        z, N, V, hessian, q, G, h_own, h_hz = _level_qp(
-            A, b, C, lower, upper, Z, x, G_held, h_held, dampings[k]
+    k = 0
+    while True:
+        k, x, Z, G_held, h_held, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
+            *stacked, dampings, k, x, Z, G_held, h_held
         )
-        if V.size:
-            # The least-squares step breaks an inequality and the level has something
-            # to choose: solve its QP.
-            if solver == "daqp":  # in y: its proximal iterations act on the flat y0 only
-                W, P = np.eye(len(q)), np.diag(hessian)
-            else:  # in (z, w): OSQP and ProxQP converge better on the level's own axes
-                W = np.eye(len(q))
-                W[:r, :r] = V
-                P, q, G = (W * hessian) @ W.T, W @ q, G @ W.T
-            for margin in (_MARGIN[solver], *_HELD_RETRY):
-                # Room for a first-order solver's accuracy; then, at a degenerate vertex
-                # where the held rows' round-off makes the QP look infeasible, a little
-                # more (still far below FIX_TOL).
-                y = _qp(P, q, G, np.concatenate((h_own, h_hz + margin)), solver)
-                if y is not None:
-                    y = W.T @ y
-                    break
-            if y is None:
-                if k == 0:
-                    return x, f"cascade:{solver} failed at level 0"
-                # This level's QP is reported infeasible although the levels above are
-                # met (a degenerate vertex): leave the level out, keep what the levels
-                # above decided, and let the levels below use the same freedom.
-                skipped.append(k)
-                continue
-            z = V @ y[:r]
-        x = x + Z @ z
-        Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held)
+        if k == len(parts):
+            break
+        # The least-squares step breaks an inequality and the level has something to
+        # choose: solve its QP.
+        r = Z.shape[1]
+        if solver == "daqp":  # in y: its proximal iterations act on the flat y0 only
+            W, P = np.eye(len(q)), np.diag(hessian)
+        else:  # in (z, w): OSQP and ProxQP converge better on the level's own axes
+            W = np.eye(len(q))
+            W[:r, :r] = V
+            P, q, G = (W * hessian) @ W.T, W @ q, G @ W.T
+        for margin in (_MARGIN[solver], *_HELD_RETRY):
+            # Room for a first-order solver's accuracy; then, at a degenerate vertex
+            # where the held rows' round-off makes the QP look infeasible, a little
+            # more (still far below FIX_TOL).
+            y = _qp(P, q, G, np.concatenate((h_own, h_hz + margin)), solver)
+            if y is not None:
+                y = W.T @ y
+                break
+        if y is None:
+            if k == 0:
+                return x, f"cascade:{solver} failed at level 0"
+            # This level's QP is reported infeasible although the levels above are
+            # met (a degenerate vertex): leave the level out, keep what the levels
+            # above decided, and let the levels below use the same freedom.
+            skipped.append(k)
+        else:
+            A, _, C, lower, upper = parts[k]
+            x = x + Z @ (V @ y[:r])
+            Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held)
+        k += 1
     if skipped:
         return x, f"cascade:{solver} skipped level {', '.join(map(str, skipped))}"
     return x, "optimal"
