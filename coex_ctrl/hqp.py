@@ -207,27 +207,84 @@ def _violation(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarra
     return np.maximum(0.0, np.maximum(lower - y, y - upper))
 
 
+def _stacked(parts: list) -> tuple:
+    """The levels' parts stacked, with row offsets: ``(A, b, C, lower, upper, a_rows,
+    c_rows)``, level k's equality rows ``a_rows[k]:a_rows[k + 1]`` and inequality rows
+    ``c_rows[k]:c_rows[k + 1]`` (one compiled signature for any number of levels)."""
+    a_rows = np.cumsum([0] + [len(p[1]) for p in parts])
+    c_rows = np.cumsum([0] + [len(p[3]) for p in parts])
+    return (
+        *(np.ascontiguousarray(np.concatenate([p[i] for p in parts])) for i in range(5)),
+        a_rows,
+        c_rows,
+    )
+
+
+def _split(stacked: tuple) -> list:
+    """:func:`_stacked`'s levels again, one ``(A, b, C, lower, upper)`` per level."""
+    A, b, C, lower, upper, a_rows, c_rows = stacked
+    return [
+        (A[a0:a1], b[a0:a1], C[c0:c1], lower[c0:c1], upper[c0:c1])
+        for a0, a1, c0, c1 in zip(a_rows[:-1], a_rows[1:], c_rows[:-1], c_rows[1:], strict=True)
+    ]
+
+
 @njit(cache=True)
-def _residual(
-    A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray
-) -> tuple[float, float, np.ndarray]:
-    """A level at ``x``: ``‖A x - b‖``, its largest inequality violation, and its
-    inequality rows at a bound (within 1e-9, relative)."""
-    eq = np.linalg.norm(A @ x - b) if len(b) else 0.0
+def _residuals(
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    a_rows: np.ndarray,
+    c_rows: np.ndarray,
+    x: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every level (stacked by :func:`_stacked`) at ``x``: ``‖A x - b‖``, the largest
+    inequality violation, and the inequality rows at a bound (within 1e-9, relative), as
+    indices within their level, ``counts[k]`` of them level k's."""
+    n_levels = len(a_rows) - 1
+    r = A @ x - b
     viol = _violation(C, lower, upper, x)
     y = C @ x
     tol = 1e-9 * (1.0 + np.abs(y))
-    active = np.flatnonzero((np.abs(y - lower) <= tol) | (np.abs(y - upper) <= tol))
-    return eq, viol.max() if len(viol) else 0.0, active
+    at_bound = (np.abs(y - lower) <= tol) | (np.abs(y - upper) <= tol)
+    eq, ineq = np.zeros(n_levels), np.zeros(n_levels)
+    active, counts = np.empty(len(y), dtype=np.int64), np.zeros(n_levels, dtype=np.int64)
+    m = 0
+    for k in range(n_levels):
+        a0, a1, c0, c1 = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
+        if a1 > a0:
+            eq[k] = np.sqrt(np.sum(r[a0:a1] ** 2))
+        if c1 > c0:
+            ineq[k] = viol[c0:c1].max()
+        for i in range(c0, c1):
+            if at_bound[i]:
+                active[m] = i - c0
+                m += 1
+                counts[k] += 1
+    return eq, ineq, active[:m], counts
 
 
 @njit(cache=True)
 def _unit_rows(
-    A: np.ndarray, b: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A level's rows scaled to unit length; zero rows (constants) dropped."""
+    A: np.ndarray,
+    b: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    a_rows: np.ndarray,
+    c_rows: np.ndarray,
+) -> tuple:
+    """The stacked levels' rows (:func:`_stacked`) scaled to unit length, zero rows
+    (constants) dropped, with the new row offsets."""
     na, nc = np.sqrt(np.sum(A * A, axis=1)), np.sqrt(np.sum(C * C, axis=1))
-    ka, kc = np.flatnonzero(na > ROW_TOL), np.flatnonzero(nc > ROW_TOL)
+    keep_a, keep_c = na > ROW_TOL, nc > ROW_TOL
+    ka, kc = np.flatnonzero(keep_a), np.flatnonzero(keep_c)
+    new_a, new_c = np.zeros_like(a_rows), np.zeros_like(c_rows)
+    for k in range(len(a_rows) - 1):
+        new_a[k + 1] = new_a[k] + np.sum(keep_a[a_rows[k] : a_rows[k + 1]])
+        new_c[k + 1] = new_c[k] + np.sum(keep_c[c_rows[k] : c_rows[k + 1]])
     na, nc = na[ka], nc[kc]
     return (
         A[ka] / np.expand_dims(na, 1),
@@ -235,6 +292,8 @@ def _unit_rows(
         C[kc] / np.expand_dims(nc, 1),
         lower[kc] / nc,
         upper[kc] / nc,
+        new_a,
+        new_c,
     )
 
 
@@ -490,19 +549,6 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
     return solution.x if _found(solution) else None
 
 
-def _stacked(parts: list) -> tuple:
-    """The levels' parts stacked, with row offsets: ``(A, b, C, lower, upper, a_rows,
-    c_rows)``, level k's equality rows ``a_rows[k]:a_rows[k + 1]`` (one compiled
-    signature for any number of levels)."""
-    a_rows = np.cumsum([0] + [len(p[1]) for p in parts])
-    c_rows = np.cumsum([0] + [len(p[3]) for p in parts])
-    return (
-        *(np.ascontiguousarray(np.concatenate([p[i] for p in parts])) for i in range(5)),
-        a_rows,
-        c_rows,
-    )
-
-
 @njit(cache=True)
 def _levels_until_qp(
     A: np.ndarray,
@@ -546,7 +592,7 @@ def _levels_until_qp(
 
 
 def _solve_cascade(
-    parts: list, dampings: list[float], n: int, solver: str
+    stacked: tuple, dampings: list[float], n: int, solver: str
 ) -> tuple[np.ndarray, str]:
     """One QP per level in the null space of the rows fixed above (module docstring).
 
@@ -558,7 +604,7 @@ def _solve_cascade(
     inequality, it is a solution of that QP and no QP is solved: the levels run compiled
     up to the next one that needs its QP (:func:`_levels_until_qp`).
     """
-    stacked, dampings = _stacked(parts), np.asarray(dampings, dtype=float)
+    dampings = np.asarray(dampings, dtype=float)
     x, Z = np.zeros(n), np.eye(n)
     G_held, h_held = np.zeros((0, n)), np.zeros(0)
     skipped: list[int] = []
@@ -567,7 +613,7 @@ def _solve_cascade(
         k, x, Z, G_held, h_held, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
             *stacked, dampings, k, x, Z, G_held, h_held
         )
-        if k == len(parts):
+        if k == len(dampings):
             break
         # The least-squares step breaks an inequality and the level has something to
         # choose: solve its QP.
@@ -594,7 +640,7 @@ def _solve_cascade(
             # above decided, and let the levels below use the same freedom.
             skipped.append(k)
         else:
-            A, _, C, lower, upper = parts[k]
+            A, _, C, lower, upper = _split(stacked)[k]
             x = x + Z @ (V @ y[:r])
             Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held)
         k += 1
@@ -622,22 +668,24 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     if n is None:
         raise ValueError("no level has a matrix: the number of variables is unknown")
     parts = [level.parts(n) for level in levels]
-    for level, level_parts in zip(levels, parts, strict=True):
-        if not _well_formed(*level_parts):
-            raise ValueError(f"level {level.name!r}: A, b and C must be finite, bounds not NaN")
+    stacked = _stacked(parts)
+    if not _well_formed(*stacked[:5]):
+        bad = next(lv for lv, p in zip(levels, parts, strict=True) if not _well_formed(*p))
+        raise ValueError(f"level {bad.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
     t0 = time.perf_counter()
     try:
-        unit = [_unit_rows(*level_parts) for level_parts in parts]
+        unit = _unit_rows(*stacked)
         if solver == "daqp":
-            x, status = _solve_daqp_native(unit, n)
+            x, status = _solve_daqp_native(_split(unit), n)
         else:
             dampings = [level.damping for level in levels]
             x, status = _solve_cascade(unit, dampings, n, solver.split(":", 1)[1])
     except (ValueError, np.linalg.LinAlgError, qpsolvers.SolverError) as err:
         x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
     elapsed = time.perf_counter() - t0
-    at_x = [_residual(*level_parts, x) for level_parts in parts]
-    residuals = [LevelResidual(float(eq), float(ineq)) for eq, ineq, _ in at_x]
-    return HQPResult(x, residuals, status, elapsed, solver, [active for *_, active in at_x])
+    eq, ineq, active, counts = _residuals(*stacked, x)
+    residuals = [LevelResidual(float(e), float(i)) for e, i in zip(eq, ineq, strict=True)]
+    active_rows = np.split(active, np.cumsum(counts)[:-1])
+    return HQPResult(x, residuals, status, elapsed, solver, active_rows)
