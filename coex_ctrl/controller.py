@@ -104,8 +104,8 @@ class BalanceConfig:
 def check_state(state: State, model: RobotModel) -> None:
     """Raise :class:`SafeStopError` naming non-finite entries of the state."""
     for name, x in (("q", state.q), ("v", state.v)):
-        bad = np.flatnonzero(~np.isfinite(x))
-        if bad.size:
+        if not np.isfinite(x).all():
+            bad = np.flatnonzero(~np.isfinite(x))
             raise SafeStopError(f"state.{name} has non-finite entries at {bad.tolist()}: safe stop")
     if len(state.q) != model.nq or len(state.v) != model.nv:
         raise SafeStopError(

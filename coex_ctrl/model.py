@@ -158,7 +158,7 @@ class RobotModel:
         arr = np.asarray(x, dtype=float)
         if arr.shape != (size,):
             raise ValueError(f"{name} must have shape ({size},); got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             bad = np.flatnonzero(~np.isfinite(arr))
             raise ValueError(f"{name} has non-finite entries at indices {bad.tolist()}")
         return arr

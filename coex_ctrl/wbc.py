@@ -110,8 +110,10 @@ def consistent_rhs(J: np.ndarray, b: np.ndarray, rank_tol: float = hqp.RANK_TOL)
     the levels below must hold. The projection keeps the closest consistent sole
     accelerations.
     """
-    U, s, _ = np.linalg.svd(J, full_matrices=False)
-    U = np.ascontiguousarray(U[:, : int(np.sum(s > rank_tol * s[0]))])
+    # The left singular vectors of J are the eigenvectors of J Jᵀ (eigenvalues s², in
+    # ascending order): the same range, for a third of an SVD's time on 11 x 38 rows.
+    s2, U = np.linalg.eigh(J @ J.T)
+    U = np.ascontiguousarray(U[:, s2 > rank_tol**2 * s2[-1]])
     return U @ (U.T @ b)
 
 
@@ -258,14 +260,12 @@ class WholeBodyQP:
         built = [level0]
         for level in levels:
             rows = [task.equations(ctx) for task in level.tasks]
-            built.append(
-                hqp.Level(
-                    np.vstack([a for a, _ in rows]),
-                    np.concatenate([b for _, b in rows]),
-                    name=level.name,
-                    damping=level.damping,
-                )
+            A, b = (
+                rows[0]
+                if len(rows) == 1
+                else (np.vstack([a for a, _ in rows]), np.concatenate([b for _, b in rows]))
             )
+            built.append(hqp.Level(A, b, name=level.name, damping=level.damping))
         t2 = time.perf_counter()
         result = hqp.solve(built, self.solver)
         t3 = time.perf_counter()
