@@ -3,14 +3,16 @@
 Runs a scenario (``scenarios/walk.toml`` by default: ten steps, centroidal momentum
 control, the nominal wearer) in closed loop at 1 kHz, once per HQP back-end asked for,
 and reports per tick the median and 99th percentile (ms) of: the sensors (``sim.sensors``),
-kinematics (Table I: 3 frames, CoM), model (M, C, G by Table IV, A_G), QP build, solve,
-the rest of the controller (gait, feedback, references, diagnostics), the whole tick and
-MuJoCo's ``mj_step``. The ratios are measured in the same run: our kinematics + model
+kinematics (Table I: 3 frames, CoM), model (M, C, G by Table IV, A_G), gait (phase
+machine, preview servo, swing path), feedback (the ZIF, BAC or CMC law), QP build, solve,
+the rest of the controller (task references, contact ramps, diagnostics), the whole tick
+and MuJoCo's ``mj_step``. The ratios are measured in the same run: our kinematics + model
 against Pinocchio computing the same quantities (benchmarks/dynamics.py's set) at the
 ticks' own states on the same tree (models/coex.xml), and the tick against ``mj_step``.
 Then the scenario runs as ``coex-sim run`` runs it (trace, metrics and ``.rrd``) for
-``--run-duration`` simulated seconds, and its wall time is printed. Timings are never
-pass/fail: the machine is noisy.
+``--run-duration`` simulated seconds, and its wall time is printed with where the loop
+spent it (sensors, controller, simulation, recording the trace) and what the metrics
+and files took after it. Timings are never pass/fail: the machine is noisy.
 
 Usage: python benchmarks/controller.py [--scenario scenarios/walk.toml] [--duration 6]
        [--solvers cascade:daqp cascade:osqp] [--run-duration 20]
@@ -40,7 +42,20 @@ _spec = importlib.util.spec_from_file_location("dynamics_bench", ROOT / "benchma
 dynamics_bench = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(dynamics_bench)
 
-PARTS = ("sensors", "kinematics", "model", "build", "solve", "rest", "tick", "mj_step")
+PARTS = (
+    "sensors",
+    "kinematics",
+    "model",
+    "gait",
+    "feedback",
+    "build",
+    "solve",
+    "rest",
+    "tick",
+    "mj_step",
+)
+# The controller's own timing diagnostics (a stance controller has no gait or feedback).
+TIMED = ("kinematics", "model", "gait", "feedback", "build", "solve")
 
 
 def measure(scenario: Scenario, duration: float) -> tuple[dict[str, np.ndarray], list]:
@@ -62,7 +77,7 @@ def measure(scenario: Scenario, duration: float) -> tuple[dict[str, np.ndarray],
         d.ctrl[:] = command.tau
         mujoco.mj_step(m, d)
         t3 = time.perf_counter()
-        parts = {k: command.diagnostics[f"{k}_time"] for k in PARTS[1:5]}
+        parts = {k: command.diagnostics.get(f"{k}_time", 0.0) for k in TIMED}
         for key, value in parts.items():
             rows[key].append(value)
         rows["sensors"].append(t1 - t0)
@@ -123,7 +138,8 @@ def main() -> None:
             f"{'':13s} kinematics + model / Pinocchio (same states, same tree): "
             f"{np.median(ours) / np.median(ref):.1f} (median {1e3 * np.median(ours):.3f} "
             f"vs {1e3 * np.median(ref):.3f} ms); tick / mj_step: "
-            f"{np.median(r['tick']) / np.median(r['mj_step']):.0f}"
+            f"{np.median(r['tick']) / np.median(r['mj_step']):.0f}; tick mean "
+            f"{1e3 * np.mean(r['tick']):.3f} ms"
         )
     if args.run_duration > 0:
         full = scenario.replace(duration=args.run_duration)
@@ -132,9 +148,11 @@ def main() -> None:
             result, _, _ = experiment.run_scenario(full, Path(tmp) / "run", rrd=True)
             wall = time.perf_counter() - t0
         outcome = "fell" if result.outcome.fell else "stood"
+        spent = ", ".join(f"{k} {v:.1f}" for k, v in result.timings.items())
         print(
             f"full run ({args.run_duration:g} s, {scenario.controller.solver}, trace, metrics "
-            f"and .rrd): {wall:.1f} s wall ({result.wall_time:.1f} s in the loop), {outcome}"
+            f"and .rrd): {wall:.1f} s wall ({result.wall_time:.1f} s in the loop: {spent}; "
+            f"{wall - result.wall_time:.1f} s for the metrics and files), {outcome}"
         )
 
 

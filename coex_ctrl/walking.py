@@ -476,12 +476,13 @@ class WalkingController:
         cfg = self.config
         t0 = time.perf_counter()
         kin = kinematics.compute(self.model, state.q, state.v, list(self.wbc.frames))
-        kinematics_time = time.perf_counter() - t0
+        t1 = time.perf_counter()
         if self.plan is None:
             self._start(kin)
         tau_plan = self._update_phase(state.t, state, kin)
         zmp_now, window = self._zmp_window(tau_plan)
         self._advance_servo(zmp_now, window)
+        gait_time = time.perf_counter() - t1
         phase = self.phase()
         levels: list[TaskLevel] = []
         swinging = SOLE.get(self.swinging)
@@ -499,7 +500,9 @@ class WalkingController:
                     task.mask = None
                 feet.append(task)
         if self.swinging is not None:
+            t2 = time.perf_counter()
             pos, vel, acc = self.swing_path(tau_plan)
+            gait_time += time.perf_counter() - t2
             if tau_plan > self.plan.steps[self.step_index].t_touchdown:
                 overtime = tau_plan - self.plan.steps[self.step_index].t_touchdown
                 pos = pos - np.array([0.0, 0.0, cfg.descent_speed * overtime])
@@ -531,7 +534,9 @@ class WalkingController:
             omega=self.omega,
             soles=np.array([kin.pos["l_sole"][:2], kin.pos["r_sole"][:2]]),
         )
+        t3 = time.perf_counter()
         centroidal = self.feedback.update(signals)
+        feedback_time = time.perf_counter() - t3
         com_level, *below_com = centroidal.levels
         if self.swinging is None:
             com_level = replace(com_level, tasks=[*com_level.tasks, self.torso_pitch])
@@ -564,7 +569,9 @@ class WalkingController:
             "landing_error": self.landing_error,
             "plan_offset": self.plan_offset,
             "solve_time": result.timings["solve"],
-            "kinematics_time": kinematics_time,
+            "kinematics_time": t1 - t0,
+            "gait_time": gait_time,
+            "feedback_time": feedback_time,
             "model_time": result.timings["model"],
             "build_time": result.timings["build"],
             "com_ref": centroidal.com_ref,

@@ -54,11 +54,19 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class RunResult:
-    """What a run produced: its trace, how it ended and how long it took (wall time, s)."""
+    """What a run produced: its trace, how it ended and how long it took.
+
+    Attributes:
+        wall_time: wall time of the loop, s.
+        timings: where it went, s in all: "sensors" (the state read from MuJoCo),
+            "controller" (its ``step``), "simulation" (torques applied, pushes, ``mj_step``,
+            the fall check) and "recording" (the trace's samples).
+    """
 
     trace: Trace
     outcome: RunOutcome
     wall_time: float
+    timings: dict[str, float] = field(default_factory=dict)
 
 
 def _ratio(numerator: float, denominator: float, what: str) -> int:
@@ -209,22 +217,34 @@ def run(
     progress_every = max(1, round(0.1 * config.control_rate_hz))
     fell_reason, error = None, None
     t_fall = None
-    wall0 = time.perf_counter()
+    spent = dict.fromkeys(("sensors", "controller", "simulation", "recording"), 0.0)
+    clock = time.perf_counter
+    wall0 = clock()
     mujoco.mj_forward(loop.m, loop.d)
     for k in range(n_ticks):
+        t0 = clock()
         state = loop.sensors.read(loop.d)
+        t1 = clock()
         try:
             command = controller.step(state)
+            t2 = clock()
             tau_cmd, tau = loop.apply(command)
         except Exception:  # reported in the outcome, never hidden
             error = f"at t = {state.t:.3f} s: {traceback.format_exc()}"
             nan = np.full(loop.m.nu, np.nan)
             loop.record(state, Command(nan), nan, nan)  # the state it failed on
             break
+        t3 = clock()
         if k % loop.ticks_per_sample == 0:
             loop.record(state, command, tau_cmd, tau)
+        t4 = clock()
         loop.advance()
         fell_reason = loop.fall()
+        t5 = clock()
+        spent["sensors"] += t1 - t0
+        spent["controller"] += t2 - t1
+        spent["simulation"] += t3 - t2 + t5 - t4
+        spent["recording"] += t4 - t3
         if fell_reason:
             t_fall = float(loop.d.time)
             break
@@ -240,4 +260,4 @@ def run(
         fall_reason=fell_reason,
         error=error,
     )
-    return RunResult(loop.recorder.trace(), outcome, time.perf_counter() - wall0)
+    return RunResult(loop.recorder.trace(), outcome, clock() - wall0, spent)

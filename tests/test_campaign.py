@@ -29,7 +29,14 @@ duration = 5.5             # s: one scoring window from 4 s
 
 
 # The controller's timing diagnostics (s, or ms for the solve): what may differ.
-TIMINGS = ("build_time", "kinematics_time", "model_time", "solve_time_ms")
+TIMINGS = (
+    "build_time",
+    "feedback_time",
+    "gait_time",
+    "kinematics_time",
+    "model_time",
+    "solve_time_ms",
+)
 
 
 def _spec_file(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -94,3 +95,23 @@ def test_rates_that_do_not_divide_are_refused(world) -> None:
     _reset(world)
     with pytest.raises(ValueError, match="record rate"):
         run(world, Constant(np.zeros(8)), RunConfig(duration=0.1, record_rate_hz=300.0))
+
+
+def test_the_loops_wall_time_is_split_into_its_parts(world) -> None:
+    """``timings`` has the sensors, controller, simulation and recording, each spent
+    (positive), and together no more than the loop's wall time; a slow controller shows."""
+
+    class Slow(Constant):
+        def step(self, state: State) -> Command:
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < 1e-3:  # 1 ms of work per tick
+                pass
+            return super().step(state)
+
+    _reset(world)
+    result = run(world, Slow(np.zeros(8)), RunConfig(duration=0.1))
+    spent = result.timings
+    assert set(spent) == {"sensors", "controller", "simulation", "recording"}
+    assert all(v > 0.0 for v in spent.values())
+    assert sum(spent.values()) <= result.wall_time
+    assert spent["controller"] >= 0.1  # 100 ticks of at least 1 ms
