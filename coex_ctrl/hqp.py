@@ -230,19 +230,11 @@ def _split(stacked: tuple) -> list:
 
 
 @njit(cache=True)
-def _residuals(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    a_rows: np.ndarray,
-    c_rows: np.ndarray,
-    x: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _residuals(stacked: tuple, x: np.ndarray) -> tuple:
     """Every level (stacked by :func:`_stacked`) at ``x``: ``‖A x - b‖``, the largest
     inequality violation, and the inequality rows at a bound (within 1e-9, relative), as
     indices within their level, ``counts[k]`` of them level k's."""
+    A, b, C, lower, upper, a_rows, c_rows = stacked
     n_levels = len(a_rows) - 1
     r = A @ x - b
     viol = _violation(C, lower, upper, x)
@@ -267,17 +259,10 @@ def _residuals(
 
 
 @njit(cache=True)
-def _unit_rows(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    a_rows: np.ndarray,
-    c_rows: np.ndarray,
-) -> tuple:
+def _unit_rows(stacked: tuple) -> tuple:
     """The stacked levels' rows (:func:`_stacked`) scaled to unit length, zero rows
     (constants) dropped, with the new row offsets."""
+    A, b, C, lower, upper, a_rows, c_rows = stacked
     na, nc = np.sqrt(np.sum(A * A, axis=1)), np.sqrt(np.sum(C * C, axis=1))
     keep_a, keep_c = na > ROW_TOL, nc > ROW_TOL
     ka, kc = np.flatnonzero(keep_a), np.flatnonzero(keep_c)
@@ -551,13 +536,7 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
 
 @njit(cache=True)
 def _levels_until_qp(
-    A: np.ndarray,
-    b: np.ndarray,
-    C: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    a_rows: np.ndarray,
-    c_rows: np.ndarray,
+    stacked: tuple,
     dampings: np.ndarray,
     k: int,
     x: np.ndarray,
@@ -574,6 +553,7 @@ def _levels_until_qp(
     h_held)`` after the levels before it, and that level's null space and QP
     (:func:`_level_qp`).
     """
+    A, b, C, lower, upper, a_rows, c_rows = stacked
     n_levels = len(a_rows) - 1
     while k < n_levels and Z.shape[1] > 0:
         ea, eb, ca, cb = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
@@ -611,7 +591,7 @@ def _solve_cascade(
     k = 0
     while True:
         k, x, Z, G_held, h_held, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
-            *stacked, dampings, k, x, Z, G_held, h_held
+            stacked, dampings, k, x, Z, G_held, h_held
         )
         if k == len(dampings):
             break
@@ -676,7 +656,7 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
     t0 = time.perf_counter()
     try:
-        unit = _unit_rows(*stacked)
+        unit = _unit_rows(stacked)
         if solver == "daqp":
             x, status = _solve_daqp_native(_split(unit), n)
         else:
@@ -685,7 +665,7 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     except (ValueError, np.linalg.LinAlgError, qpsolvers.SolverError) as err:
         x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
     elapsed = time.perf_counter() - t0
-    eq, ineq, active, counts = _residuals(*stacked, x)
+    eq, ineq, active, counts = _residuals(stacked, x)
     residuals = [LevelResidual(float(e), float(i)) for e, i in zip(eq, ineq, strict=True)]
     active_rows = np.split(active, np.cumsum(counts)[:-1])
     return HQPResult(x, residuals, status, elapsed, solver, active_rows)
