@@ -177,8 +177,11 @@ def run_scenario(
     result, metrics, world = simulate_scenario(scenario, progress)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_rrd_now = scenario.log.rrd if rrd is None else rrd
+    # Suffixes appended, not substituted: "knee_0.45" keeps its ".45".
     rrd_path = (
-        write_rrd(out.with_suffix(".rrd"), result.trace, world.model) if write_rrd_now else None
+        write_rrd(out.with_name(out.name + ".rrd"), result.trace, world.model)
+        if write_rrd_now
+        else None
     )
-    metrics_path = write_metrics(out.with_suffix(".metrics.json"), metrics)
+    metrics_path = write_metrics(out.with_name(out.name + ".metrics.json"), metrics)
     return result, metrics, Outputs(metrics_path, rrd_path)

@@ -80,3 +80,13 @@ def test_same_scenario_twice_gives_identical_metrics(tmp_path: Path) -> None:
     for metrics in (first, second):
         metrics["info"].pop("wall_time_s")
     assert json.dumps(first, sort_keys=True) == json.dumps(second, sort_keys=True)
+
+
+def test_an_output_name_with_a_dot_keeps_it(tmp_path: Path) -> None:
+    """``--log knee_0.45.rrd`` writes knee_0.45.rrd and knee_0.45.metrics.json (not
+    knee_0.metrics.json): two runs named 0.45 and 0.40 do not overwrite each other."""
+    for name in ("knee_0.45", "knee_0.40"):
+        out = tmp_path / f"{name}.rrd"
+        assert main(["run", str(STAND), "--duration", "0.2", "--log", str(out), "--quiet"]) == 0
+        assert out.exists() and (tmp_path / f"{name}.metrics.json").exists()
+    assert not (tmp_path / "knee_0.metrics.json").exists()
