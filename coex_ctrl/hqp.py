@@ -23,7 +23,10 @@ Two back-ends, chosen by name in :func:`solve`:
   Their other inequality rows stay as constraints, relaxed by any violation below
   ``FIX_TOL``. A level's QP is posed in the basis of the level's singular vectors,
   where the Hessian is diagonal: DAQP's semi-proximal iterations then act on its zero
-  entries only (the freedom the level leaves), within the one call. The levels' linear
+  entries only (the freedom the level leaves), within the one call. A level whose
+  inequalities can all hold on its least-squares set (the physics level, nearly always)
+  is assumed met and solves no QP: the next level's QP holds its rows, and the cascade
+  goes back to solve it only if that QP is infeasible. The levels' linear
   algebra (SVDs, null spaces, the rows held from above) is compiled by numba (``njit``,
   cached on disk after the first call); the QPs are the solvers' own.
 
@@ -451,12 +454,15 @@ def _fix_level(
     x: np.ndarray,
     G_held: np.ndarray,
     h_held: np.ndarray,
+    met: bool,
 ):
     """Fix what a level decided at its solution ``x``: its equality rows and its
     violated rows (their optimal violations are unique) leave the null space ``Z``
     (``Z N`` when none is violated); its satisfied rows join the held rows
-    ``G_held x <= h_held``, relaxed by their violation plus HOLD_TOL."""
-    viol = _violation(C, lower, upper, x)
+    ``G_held x <= h_held``, relaxed by their violation plus HOLD_TOL. With ``met``, every
+    inequality row is taken as met (violation 0) whatever ``x`` (a level assumed met, see
+    :func:`_solve_cascade`)."""
+    viol = np.zeros(len(lower)) if met else _violation(C, lower, upper, x)
     violated = np.flatnonzero(viol > FIX_TOL)
     Z = Z @ _null_space(np.vstack((A, C[violated])) @ Z) if len(violated) else Z @ N
     keep = np.flatnonzero(viol <= FIX_TOL)
@@ -550,8 +556,8 @@ def _levels_until_qp(
 
     Returns the index of the first level whose QP must be solved (the number of levels
     when none is left, or when no freedom is), the cascade's state ``(x, Z, G_held,
-    h_held)`` after the levels before it, and that level's null space and QP
-    (:func:`_level_qp`).
+    h_held)`` after the levels before it, and that level's least-squares step, null
+    space and QP (:func:`_level_qp`).
     """
     A, b, C, lower, upper, a_rows, c_rows = stacked
     n_levels = len(a_rows) - 1
@@ -563,12 +569,49 @@ def _levels_until_qp(
             A_k, b[ea:eb].copy(), C_k, lower_k, upper_k, Z, x, G_held, h_held, dampings[k]
         )
         if V.size:
-            return k, x, Z, G_held, h_held, N, V, hessian, q, G, h_own, h_hz
+            return k, x, Z, G_held, h_held, z, N, V, hessian, q, G, h_own, h_hz
         x = x + Z @ z
-        Z, G_held, h_held = _fix_level(A_k, C_k, lower_k, upper_k, Z, N, x, G_held, h_held)
+        Z, G_held, h_held = _fix_level(A_k, C_k, lower_k, upper_k, Z, N, x, G_held, h_held, False)
         k += 1
     empty, none = np.zeros((0, 0)), np.zeros(0)
-    return n_levels, x, Z, G_held, h_held, empty, empty, none, none, empty, none, none
+    return n_levels, x, Z, G_held, h_held, none, empty, empty, none, none, empty, none, none
+
+
+def _level_solution(
+    hessian: np.ndarray,
+    q: np.ndarray,
+    G: np.ndarray,
+    V: np.ndarray,
+    h_own: np.ndarray,
+    h_hz: np.ndarray,
+    solver: str,
+) -> np.ndarray | None:
+    """A level's QP (:func:`_level_qp`) solved by ``solver``: its solution in (y, w), or
+    None if it is reported infeasible with every held-row margin."""
+    r = len(V)
+    if solver == "daqp":  # in y: its proximal iterations act on the flat y0 only
+        W, P = np.eye(len(q)), np.diag(hessian)
+    else:  # in (z, w): OSQP and ProxQP converge better on the level's own axes
+        W = np.eye(len(q))
+        W[:r, :r] = V
+        P, q, G = (W * hessian) @ W.T, W @ q, G @ W.T
+    for margin in (_MARGIN[solver], *_HELD_RETRY):
+        # Room for a first-order solver's accuracy; then, at a degenerate vertex where
+        # the held rows' round-off makes the QP look infeasible, a little more (still
+        # far below FIX_TOL).
+        y = _qp(P, q, G, np.concatenate((h_own, h_hz + margin)), solver)
+        if y is not None:
+            return W.T @ y
+    return None
+
+
+def _relaxed(G_held: np.ndarray, h_held: np.ndarray, x: np.ndarray, rows: slice) -> np.ndarray:
+    """``h_held`` with the held ``rows`` relaxed to their value at ``x`` plus HOLD_TOL,
+    where ``x`` is past them (by a QP's tolerance): what :func:`_fix_level` gives a level
+    it fixes at ``x``, for the rows of a level assumed met once ``x`` has met them."""
+    h = h_held.copy()
+    h[rows] = np.maximum(h[rows], G_held[rows] @ x + HOLD_TOL)
+    return h
 
 
 def _solve_cascade(
@@ -583,35 +626,63 @@ def _solve_cascade(
     back-end. When the minimum-norm least-squares step already satisfies every
     inequality, it is a solution of that QP and no QP is solved: the levels run compiled
     up to the next one that needs its QP (:func:`_levels_until_qp`).
+
+    A level whose least-squares step breaks only its own inequality rows (not damped, the
+    held rows met) is first assumed met: if some point of its least-squares set meets all
+    its rows, its optimum is that set with w = 0 (the cost is least there in y1 and in
+    w, and flat in y0), and the level fixes its equality rows and holds all its
+    inequality rows, which is what :func:`_fix_level` does with ``met``, from the
+    least-squares step, without a QP. The next QP of the cascade holds those rows: if it
+    is solved, or the cascade ends at a point that meets them, the assumption held; if
+    not, the cascade goes back to the level and solves its QP. The physics level, whose
+    inequalities (torque and joint limits, friction) can nearly always all hold, then
+    costs no QP of its own: its QP has all the variables plus one violation per row,
+    and a Hessian zero on its whole freedom, where DAQP's proximal iterations are slow.
     """
     dampings = np.asarray(dampings, dtype=float)
     x, Z = np.zeros(n), np.eye(n)
     G_held, h_held = np.zeros((0, n)), np.zeros(0)
     skipped: list[int] = []
+    assumed = None  # (k, x, Z, G_held, h_held) before the level assumed met
+    doubted: set[int] = set()  # levels whose assumption failed
+    rows = slice(0, 0)  # the assumed level's held rows
     k = 0
     while True:
-        k, x, Z, G_held, h_held, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
+        k, x, Z, G_held, h_held, z, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
             stacked, dampings, k, x, Z, G_held, h_held
         )
+        r = Z.shape[1]
+        if assumed is not None and np.all(G_held @ x <= h_held + HOLD_TOL):
+            assumed = None  # x meets the assumed level's rows: the assumption held
+            h_held = _relaxed(G_held, h_held, x, rows)
+        if (
+            k < len(dampings)
+            and assumed is None
+            and k not in doubted
+            and dampings[k] == 0.0
+            and len(h_own)
+            and np.all(G[len(h_own) :, :r] @ (V.T @ z) <= h_hz + HOLD_TOL)
+        ):
+            assumed = (k, x, Z, G_held, h_held)
+            A, _, C, lower, upper = _split(stacked)[k]
+            x = x + Z @ z
+            n_held = len(h_held)
+            Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held, True)
+            rows = slice(n_held, len(h_held))
+            k += 1
+            continue
+        # The least-squares step breaks an inequality and the level has something to
+        # choose: solve its QP (none when the levels are done).
+        y = None if k == len(dampings) else _level_solution(hessian, q, G, V, h_own, h_hz, solver)
+        if y is None and assumed is not None:
+            # The assumed level's rows cannot all hold (this QP is infeasible, or the
+            # cascade ended without meeting them): go back and solve its QP.
+            k, x, Z, G_held, h_held = assumed
+            doubted.add(k)
+            assumed = None
+            continue
         if k == len(dampings):
             break
-        # The least-squares step breaks an inequality and the level has something to
-        # choose: solve its QP.
-        r = Z.shape[1]
-        if solver == "daqp":  # in y: its proximal iterations act on the flat y0 only
-            W, P = np.eye(len(q)), np.diag(hessian)
-        else:  # in (z, w): OSQP and ProxQP converge better on the level's own axes
-            W = np.eye(len(q))
-            W[:r, :r] = V
-            P, q, G = (W * hessian) @ W.T, W @ q, G @ W.T
-        for margin in (_MARGIN[solver], *_HELD_RETRY):
-            # Room for a first-order solver's accuracy; then, at a degenerate vertex
-            # where the held rows' round-off makes the QP look infeasible, a little
-            # more (still far below FIX_TOL).
-            y = _qp(P, q, G, np.concatenate((h_own, h_hz + margin)), solver)
-            if y is not None:
-                y = W.T @ y
-                break
         if y is None:
             if k == 0:
                 return x, f"cascade:{solver} failed at level 0"
@@ -622,7 +693,10 @@ def _solve_cascade(
         else:
             A, _, C, lower, upper = _split(stacked)[k]
             x = x + Z @ (V @ y[:r])
-            Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held)
+            if assumed is not None:  # this QP held the assumed level's rows: it held
+                assumed = None
+                h_held = _relaxed(G_held, h_held, x, rows)
+            Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held, False)
         k += 1
     if skipped:
         return x, f"cascade:{solver} skipped level {', '.join(map(str, skipped))}"

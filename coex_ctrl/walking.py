@@ -103,6 +103,7 @@ from coex_ctrl.gait import (
     FootstepPlan,
     GaitParameters,
     PreviewController,
+    com_height,
     plan_footsteps,
     shift_steps,
     swing_trajectory,
@@ -145,6 +146,8 @@ class WalkingConfig:
             trapezoidal acceleration (:func:`coex_ctrl.gait.trapezoidal_acceleration`;
             0.05: a peak acceleration 23 % lower; 23 of the 36 free paper walks stand
             with it, 25 with the quintic: README, walking).
+        com_dip: how far the CoM height reference comes down in each double support, m
+            (:func:`coex_ctrl.gait.com_height`; 0: the standing CoM height throughout).
         kp_swing, kd_swing: swing-foot position and orientation task.
         kp_com, kd_com: CoM task (or the CMC's linear momentum PD, per unit mass).
         kp_torso, kd_torso: torso orientation task.
@@ -181,6 +184,7 @@ class WalkingConfig:
     swing_horizontal_end: float = 1.0
     swing_ramp: float | None = None
     swing_aim: bool = True
+    com_dip: float = 0.0
     kp_swing: float = 400.0
     kd_swing: float = 40.0
     kp_com: float = 100.0
@@ -318,6 +322,7 @@ class WalkingController:
             self.com_height - self.ground, cfg.dt, preview_time=cfg.preview_time
         )
         self.zmp_table = self._zmp_reference()
+        self.height = com_height(self.plan, self.com_height, cfg.com_dip)
         self.servo = np.zeros((3, 2))
         self.servo[0] = kin.com[:2]
         self.servo_error = np.zeros(2)
@@ -514,9 +519,10 @@ class WalkingController:
             feet.append(self.torso_pitch)  # in single support, above the CoM (docstring)
         if feet:
             levels.append(TaskLevel("feet", feet))
-        com_ref = np.array([*self.servo[0], self.com_height])
-        com_vel = np.array([*self.servo[1], 0.0])
-        com_acc = np.array([*self.servo[2], 0.0])
+        z, dz, ddz = self.height(tau_plan)
+        com_ref = np.array([*self.servo[0], z])
+        com_vel = np.array([*self.servo[1], dz])
+        com_acc = np.array([*self.servo[2], ddz])
         com_velocity = kin.J_com @ state.v
         held = sum(self._holds(f) for f in SOLE.values())
         signals = FeedbackSignals(

@@ -101,6 +101,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
             swing_ramp=g.swing_ramp or None,
             swing_aim=g.aim_touchdown,
             touchdown_depth=g.touchdown_depth,
+            com_dip=g.com_dip,
             step_adjustment_limit=g.step_adjustment,
             **stack,
         )

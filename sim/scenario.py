@@ -110,6 +110,9 @@ class GaitSection:
         0.0,
         0.05,
     )
+    com_dip: float = _f(
+        0.0, "walking: how far the CoM height comes down in each double support, m", 0.0, 0.1
+    )
     step_adjustment: float = _f(
         0.0, "walking: largest DCM step adjustment of a footprint along x, m (0: off)", 0.0, 0.3
     )

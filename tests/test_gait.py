@@ -10,6 +10,7 @@ from scipy.spatial import Delaunay
 from coex_ctrl.gait import (
     GaitParameters,
     PreviewController,
+    com_height,
     minimum_jerk,
     plan_footsteps,
     shift_steps,
@@ -331,6 +332,8 @@ def test_other_validation_errors():
         swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, horizontal_end=0.0)
     with pytest.raises(ValueError, match="p1"):
         swing_trajectory(np.zeros(3), np.ones(2), 0.0, 1.0)
+    with pytest.raises(ValueError, match=r"dip must be a finite height >= 0 m, got -0.01"):
+        com_height(plan_footsteps(GaitParameters(), LEFT0, RIGHT0), 0.9, -0.01)
 
 
 def test_left_first_and_single_step():
@@ -340,3 +343,37 @@ def test_left_first_and_single_step():
     assert plan.phases[0].t_begin == 0.0 and len(plan.phases) == 3
     ref = zmp_reference(plan, np.array([0.0, 0.3, plan.duration]))
     assert np.allclose(ref[1], RIGHT0) and np.allclose(ref[2], 0.0)
+
+
+def test_com_height_dips_in_double_support_and_stands_at_z0(plan):
+    """z0 while standing and at every single support's middle, z0 - dip at every double
+    support's middle between two steps and nowhere lower; the velocity and acceleration
+    are the height's derivatives (central differences), continuous."""
+    z0, dip = 0.9, 0.02
+    height = com_height(plan, z0, dip)
+    steps = plan.steps
+    for step in steps:
+        assert height(0.5 * (step.t_liftoff + step.t_touchdown))[0] == pytest.approx(z0)
+    for before, after in zip(steps[:-1], steps[1:], strict=True):
+        assert height(0.5 * (before.t_touchdown + after.t_liftoff))[0] == pytest.approx(z0 - dip)
+    first = 0.5 * (steps[0].t_liftoff + steps[0].t_touchdown)
+    last = 0.5 * (steps[-1].t_liftoff + steps[-1].t_touchdown)
+    for t in (0.0, first - 1e-9, last + 1e-9, plan.duration):
+        assert height(t) == (z0, 0.0, 0.0)
+    h, dt = 1e-6, 1e-3
+    t = np.arange(0.0, plan.duration, dt)
+    z, dz, ddz = np.array([height(tk) for tk in t]).T
+    assert z.min() == pytest.approx(z0 - dip) and z.max() == pytest.approx(z0)
+    fd = np.array([(height(tk + h)[0] - height(tk - h)[0]) / (2 * h) for tk in t])
+    np.testing.assert_allclose(dz, fd, atol=1e-6)
+    fdd = np.array([(height(tk + h)[1] - height(tk - h)[1]) / (2 * h) for tk in t])
+    np.testing.assert_allclose(ddz, fdd, atol=1e-4)
+    # The acceleration is continuous: between samples it moves by at most the quintic's
+    # peak jerk, 60 dip / T³ over a half step T, times the sample time.
+    T = 0.5 * (steps[1].t_liftoff - steps[0].t_liftoff)
+    assert np.max(np.abs(np.diff(ddz))) <= 1.01 * 60.0 * dip / T**3 * dt
+
+
+def test_com_height_without_a_dip_is_constant(plan):
+    height = com_height(plan, 0.9, 0.0)
+    assert all(height(t) == (0.9, 0.0, 0.0) for t in np.linspace(0.0, plan.duration, 50))

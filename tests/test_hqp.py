@@ -597,3 +597,56 @@ def test_cascade_meets_a_feasible_single_support_physics_level() -> None:
     assert result.ok
     assert result.residuals[0].equality < 1e-9
     assert result.residuals[0].inequality < 1e-8
+
+
+def _counting_qps(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Patch the cascade's QP call to record each QP's number of variables."""
+    sizes: list[int] = []
+    solve_qp = hqp._qp
+
+    def counted(P, q, G, h, solver):
+        sizes.append(len(q))
+        return solve_qp(P, q, G, h, solver)
+
+    monkeypatch.setattr(hqp, "_qp", counted)
+    return sizes
+
+
+def test_a_level_whose_inequalities_can_hold_costs_no_qp_of_its_own(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """x0 + x1 = 1 with x0 <= 0.2 above x = (1, 1, 1): the least-squares step (0.5, 0.5)
+    breaks x0 <= 0.2, but the row can hold on x0 + x1 = 1, so level 0 is assumed met and
+    the only QP is level 1's, in the 2 variables level 0 leaves (no violation variable):
+    x = (0.2, 0.8, 1)."""
+    sizes = _counting_qps(monkeypatch)
+    levels = [
+        Level(np.array([[1.0, 1.0, 0.0]]), [1.0], C=np.array([[1.0, 0.0, 0.0]]), upper=[0.2]),
+        Level(np.eye(3), [1.0, 1.0, 1.0]),
+    ]
+    result = hqp.solve(levels, "cascade:daqp")
+    assert result.ok
+    np.testing.assert_allclose(result.x, [0.2, 0.8, 1.0], atol=1e-7)
+    assert sizes == [2]
+
+
+def test_a_level_assumed_met_whose_rows_cannot_hold_is_solved_after_all(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """x0 = 1 with x0 >= 2 (1 apart): assumed met, level 1's QP holding x0 >= 2 on x0 = 1
+    is infeasible, and the cascade goes back to solve level 0's QP, which splits the
+    distance (x0 = 1.5, the equality's residual and the violation both 0.5); x1 = 3
+    below."""
+    sizes = _counting_qps(monkeypatch)
+    levels = [
+        Level(np.array([[1.0, 0.0]]), [1.0], C=np.array([[1.0, 0.0]]), lower=[2.0]),
+        Level(np.array([[1.0, 1.0]]), [10.0]),
+    ]
+    result = hqp.solve(levels, "cascade:daqp")
+    assert result.ok
+    np.testing.assert_allclose(result.x, [1.5, 8.5], atol=1e-7)
+    np.testing.assert_allclose(result.residuals[0].equality, 0.5, atol=1e-7)
+    np.testing.assert_allclose(result.residuals[0].inequality, 0.5, atol=1e-7)
+    # Level 1's QP in x1 (infeasible, and with both retry margins), then level 0's in
+    # (x0, x1, its row's violation); level 1's least-squares step then holds.
+    assert sizes == [1, 1, 1, 3]

@@ -3,7 +3,8 @@
 Modules: :mod:`coex_ctrl.gait.footsteps` (gait parameters, footsteps and support phases),
 :mod:`coex_ctrl.gait.zmp` (the ZMP reference), :mod:`coex_ctrl.gait.preview` (Kajita 2003
 preview control of the cart-table model), :mod:`coex_ctrl.gait.swing` (swing-foot
-trajectories). World frame: z up, x forward, y left; SI units.
+trajectories), :mod:`coex_ctrl.gait.height` (the CoM height, lower in double support).
+World frame: z up, x forward, y left; SI units.
 """
 
 from coex_ctrl.gait.footsteps import (
@@ -14,6 +15,7 @@ from coex_ctrl.gait.footsteps import (
     plan_footsteps,
     shift_steps,
 )
+from coex_ctrl.gait.height import com_height
 from coex_ctrl.gait.preview import PreviewController
 from coex_ctrl.gait.swing import minimum_jerk, swing_trajectory, trapezoidal_acceleration
 from coex_ctrl.gait.zmp import zmp_reference
@@ -24,6 +26,7 @@ __all__ = [
     "GaitParameters",
     "Phase",
     "PreviewController",
+    "com_height",
     "minimum_jerk",
     "plan_footsteps",
     "shift_steps",
