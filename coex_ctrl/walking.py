@@ -22,10 +22,12 @@ awaited):
 2. **References**: the ZMP reference of the footstep plan (:mod:`coex_ctrl.gait.zmp`),
    its single-support ZMP ``zmp_inset`` inside the sole centre lines, and the CoM of the
    Kajita 2003 preview servo stepped online from it (:mod:`coex_ctrl.gait.preview`), both
-   axes; the swing foot follows a quintic path (:mod:`coex_ctrl.gait.swing`) from where it
-   really lifted off to its footprint, 5 mm below the ground, its horizontal travel
-   stretched so that the foot is over the footprint where the path meets the ground
-   (``swing_aim``: the sole lands there, early; unaimed, 9 to 19 mm short).
+   axes, at a height that comes down by ``com_dip`` in each double support
+   (:mod:`coex_ctrl.gait.height`, see "Bent knees" below); the swing foot follows a
+   quintic path (:mod:`coex_ctrl.gait.swing`) from where it really lifted off to its
+   footprint, 5 mm below the ground, its horizontal travel stretched so that the foot is
+   over the footprint where the path meets the ground (``swing_aim``: the sole lands
+   there, early; unaimed, 9 to 19 mm short).
 3. **Feedback** (:mod:`coex_ctrl.feedback`): ZIF, BAC or CMC turns the references and the
    measured ZMP, CoM and momentum into the CoM task's reference or momentum-rate tasks.
 4. **Stack** (level 0 is physics, :mod:`coex_ctrl.wbc`, with the soles' sideways spacing
@@ -83,7 +85,13 @@ walks stand, 24 with neither of the three changes).
 0.1 rad stance a leg has only 1.1 mm of length to give before the knee is straight. At a
 straight knee the leg loses a direction: with the torso's pitch still below the CoM, the
 stack pitched the pelvis by 20° in the double support before the first step (README,
-walking).
+walking). At a constant height the 0.193 m steps still ran the legs out of reach: the
+trailing knee straight at liftoff and the stance knee straightening through the swing at
+its 250 N m limit, and a swing foot that could not rise landed 1 to 6 cm short. A CoM
+that comes down 2 cm in double support (``com_dip``, the paper scenarios) keeps both
+knees bent: on the 36 free paper walks every touchdown lands within 8.9 mm of its
+footprint and all 36 stand (README, walking), against single steps 12 to 58 mm off in 11
+of 35 standing walks at a constant height.
 
 Frames: world (z up, x forward); the plan walks along +x from the initial feet.
 """
