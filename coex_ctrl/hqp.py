@@ -141,19 +141,6 @@ class Level:
                         f"level {self.name!r}: C has {m} rows but {side} has {np.size(bound)}"
                     )
 
-    def parts(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(A, b, C, lower, upper)`` as float arrays with ``n`` columns (empty when absent)."""
-        A = np.zeros((0, n)) if self.A is None else np.asarray(self.A, dtype=float)
-        b = np.zeros(0) if self.b is None else np.asarray(self.b, dtype=float).ravel()
-        C = np.zeros((0, n)) if self.C is None else np.asarray(self.C, dtype=float)
-        m = C.shape[0]
-        lower = np.full(m, -np.inf) if self.lower is None else np.asarray(self.lower, float)
-        upper = np.full(m, np.inf) if self.upper is None else np.asarray(self.upper, float)
-        for what, M in (("A", A), ("C", C)):
-            if M.shape[1] != n:
-                raise ValueError(f"level {self.name!r}: {what} has {M.shape[1]} columns, not {n}")
-        return A, b, C, lower.ravel(), upper.ravel()
-
 
 @dataclass(frozen=True)
 class LevelResidual:
@@ -210,17 +197,31 @@ def _violation(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarra
     return np.maximum(0.0, np.maximum(lower - y, y - upper))
 
 
-def _stacked(parts: list) -> tuple:
-    """The levels' parts stacked, with row offsets: ``(A, b, C, lower, upper, a_rows,
-    c_rows)``, level k's equality rows ``a_rows[k]:a_rows[k + 1]`` and inequality rows
-    ``c_rows[k]:c_rows[k + 1]`` (one compiled signature for any number of levels)."""
-    a_rows = np.cumsum([0] + [len(p[1]) for p in parts])
-    c_rows = np.cumsum([0] + [len(p[3]) for p in parts])
-    return (
-        *(np.ascontiguousarray(np.concatenate([p[i] for p in parts])) for i in range(5)),
-        a_rows,
-        c_rows,
-    )
+def _stacked(levels: list[Level], n: int) -> tuple:
+    """The levels' rows stacked as float arrays with ``n`` columns, with row offsets:
+    ``(A, b, C, lower, upper, a_rows, c_rows)``, level k's equality rows
+    ``a_rows[k]:a_rows[k + 1]`` and inequality rows ``c_rows[k]:c_rows[k + 1]`` (one
+    compiled signature for any number of levels); absent bounds are ``∓inf``."""
+    a_rows, c_rows = np.zeros(len(levels) + 1, np.int64), np.zeros(len(levels) + 1, np.int64)
+    for k, level in enumerate(levels):
+        for what, M in (("A", level.A), ("C", level.C)):
+            if M is not None and np.shape(M)[1] != n:
+                raise ValueError(
+                    f"level {level.name!r}: {what} has {np.shape(M)[1]} columns, not {n}"
+                )
+        a_rows[k + 1] = a_rows[k] + (0 if level.A is None else np.shape(level.A)[0])
+        c_rows[k + 1] = c_rows[k] + (0 if level.C is None else np.shape(level.C)[0])
+    A, b = np.empty((a_rows[-1], n)), np.empty(a_rows[-1])
+    C, lower, upper = np.empty((c_rows[-1], n)), np.empty(c_rows[-1]), np.empty(c_rows[-1])
+    for k, level in enumerate(levels):
+        a0, a1, c0, c1 = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
+        if level.A is not None:
+            A[a0:a1], b[a0:a1] = level.A, np.ravel(level.b)
+        if level.C is not None:
+            C[c0:c1] = level.C
+            lower[c0:c1] = -np.inf if level.lower is None else np.ravel(level.lower)
+            upper[c0:c1] = np.inf if level.upper is None else np.ravel(level.upper)
+    return A, b, C, lower, upper, a_rows, c_rows
 
 
 def _split(stacked: tuple) -> list:
@@ -605,15 +606,6 @@ def _level_solution(
     return None
 
 
-def _relaxed(G_held: np.ndarray, h_held: np.ndarray, x: np.ndarray, rows: slice) -> np.ndarray:
-    """``h_held`` with the held ``rows`` relaxed to their value at ``x`` plus HOLD_TOL,
-    where ``x`` is past them (by a QP's tolerance): what :func:`_fix_level` gives a level
-    it fixes at ``x``, for the rows of a level assumed met once ``x`` has met them."""
-    h = h_held.copy()
-    h[rows] = np.maximum(h[rows], G_held[rows] @ x + HOLD_TOL)
-    return h
-
-
 def _solve_cascade(
     stacked: tuple, dampings: list[float], n: int, solver: str
 ) -> tuple[np.ndarray, str]:
@@ -645,7 +637,6 @@ def _solve_cascade(
     skipped: list[int] = []
     assumed = None  # (k, x, Z, G_held, h_held) before the level assumed met
     doubted: set[int] = set()  # levels whose assumption failed
-    rows = slice(0, 0)  # the assumed level's held rows
     k = 0
     while True:
         k, x, Z, G_held, h_held, z, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
@@ -654,7 +645,6 @@ def _solve_cascade(
         r = Z.shape[1]
         if assumed is not None and np.all(G_held @ x <= h_held + HOLD_TOL):
             assumed = None  # x meets the assumed level's rows: the assumption held
-            h_held = _relaxed(G_held, h_held, x, rows)
         if (
             k < len(dampings)
             and assumed is None
@@ -666,9 +656,7 @@ def _solve_cascade(
             assumed = (k, x, Z, G_held, h_held)
             A, _, C, lower, upper = _split(stacked)[k]
             x = x + Z @ z
-            n_held = len(h_held)
             Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held, True)
-            rows = slice(n_held, len(h_held))
             k += 1
             continue
         # The least-squares step breaks an inequality and the level has something to
@@ -693,9 +681,7 @@ def _solve_cascade(
         else:
             A, _, C, lower, upper = _split(stacked)[k]
             x = x + Z @ (V @ y[:r])
-            if assumed is not None:  # this QP held the assumed level's rows: it held
-                assumed = None
-                h_held = _relaxed(G_held, h_held, x, rows)
+            assumed = None  # this QP held the assumed level's rows: the assumption held
             Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held, False)
         k += 1
     if skipped:
@@ -721,9 +707,9 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     n = next((np.shape(M)[1] for lv in levels for M in (lv.A, lv.C) if M is not None), None)
     if n is None:
         raise ValueError("no level has a matrix: the number of variables is unknown")
-    parts = [level.parts(n) for level in levels]
-    stacked = _stacked(parts)
+    stacked = _stacked(levels, n)
     if not _well_formed(*stacked[:5]):
+        parts = _split(stacked)
         bad = next(lv for lv, p in zip(levels, parts, strict=True) if not _well_formed(*p))
         raise ValueError(f"level {bad.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
@@ -741,5 +727,6 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
     elapsed = time.perf_counter() - t0
     eq, ineq, active, counts = _residuals(stacked, x)
     residuals = [LevelResidual(float(e), float(i)) for e, i in zip(eq, ineq, strict=True)]
-    active_rows = np.split(active, np.cumsum(counts)[:-1])
+    ends = np.cumsum(counts)
+    active_rows = [active[end - count : end] for count, end in zip(counts, ends, strict=True)]
     return HQPResult(x, residuals, status, elapsed, solver, active_rows)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from coex_ctrl.kinematics import Kinematics
 from coex_ctrl.model import RobotModel
@@ -94,23 +95,66 @@ class FramePoseTask:
 
     def error(self, kin: Kinematics) -> np.ndarray:
         """(6,) pose error ``[p_ref - p; log(R_ref Rᵀ)]``, m and rad, world axes."""
-        return np.concatenate(
-            (
-                self.position - kin.pos[self.frame],
-                rotation_log(self.rotation @ kin.rot[self.frame].T),
-            )
-        )
+        return _pose_error(self.position, self.rotation, kin.pos[self.frame], kin.rot[self.frame])
 
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
-        J = ctx.kin.J[self.frame]
-        e = self.error(ctx.kin)
-        twist = J @ ctx.v
-        kp, kd = np.empty(6), np.empty(6)
-        kp[:3], kp[3:] = self.kp_position, self.kp_orientation
-        kd[:3], kd[3:] = self.kd_position, self.kd_orientation
-        a_des = self.acceleration + kp * e + kd * (self.velocity - twist)
-        m = _mask(self.mask, 6)
-        return ctx.motion_rows(J[m], (a_des - ctx.kin.Jdot_v[self.frame])[m])
+        kin, f = ctx.kin, self.frame
+        gains = np.array(
+            [self.kp_position, self.kd_position, self.kp_orientation, self.kd_orientation]
+        )
+        return _pose_rows(
+            kin.J[f],
+            kin.Jdot_v[f],
+            ctx.v,
+            kin.pos[f],
+            kin.rot[f],
+            np.asarray(self.position, float),
+            np.asarray(self.rotation, float),
+            np.asarray(self.velocity, float),
+            np.asarray(self.acceleration, float),
+            gains,
+            _mask(self.mask, 6),
+            ctx.n_forces,
+        )
+
+
+@njit(cache=True)
+def _pose_error(p_ref: np.ndarray, R_ref: np.ndarray, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``[p_ref - p; log(R_ref Rᵀ)]`` (m, rad, world axes)."""
+    e = np.empty(6)
+    e[:3] = p_ref - p
+    e[3:] = rotation_log(R_ref @ R.T)
+    return e
+
+
+@njit(cache=True)
+def _pose_rows(
+    J: np.ndarray,
+    Jdot_v: np.ndarray,
+    v: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    gains: np.ndarray,
+    mask: np.ndarray,
+    n_forces: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows ``[J 0] x = a_des - J̇ v`` of :class:`FramePoseTask` kept by ``mask``, with
+    ``a_des = a_ref + K_p e + K_d (ẋ_ref - J v)``; ``gains`` = (kp, kd) of the position,
+    then of the orientation."""
+    e = _pose_error(p_ref, R_ref, p, R)
+    twist = J @ v
+    keep = np.flatnonzero(mask)
+    rows = np.zeros((len(keep), J.shape[1] + n_forces))
+    rhs = np.empty(len(keep))
+    for r, i in enumerate(keep):
+        kp, kd = (gains[0], gains[1]) if i < 3 else (gains[2], gains[3])
+        rows[r, : J.shape[1]] = J[i]
+        rhs[r] = acceleration[i] + kp * e[i] + kd * (velocity[i] - twist[i]) - Jdot_v[i]
+    return rows, rhs
 
 
 @dataclass
@@ -159,9 +203,8 @@ class PostureTask:
 
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
         n_j = ctx.model.nv - 6
-        J = np.hstack((np.zeros((n_j, 6)), np.eye(n_j)))
         rhs = self.kp * (self.q_ref - ctx.q[7:]) - self.kd * ctx.v[6:]
-        return ctx.motion_rows(J, rhs)
+        return np.eye(n_j, ctx.model.nv + ctx.n_forces, k=6), rhs
 
 
 @dataclass
@@ -182,7 +225,7 @@ class ForceRegularizationTask:
 
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
         n_f = ctx.n_forces
-        A = np.hstack((np.zeros((n_f, ctx.model.nv)), np.eye(n_f)))
+        A = np.eye(n_f, ctx.model.nv + n_f, k=ctx.model.nv)
         if self.reference is not None:
             return A, np.asarray(self.reference, dtype=float) / ctx.force_unit
         share = ctx.model.total_mass * -ctx.model.gravity[2] / max(self.n_corners, 1)

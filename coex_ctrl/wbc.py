@@ -141,6 +141,59 @@ def stance_rows(
     return Js, b
 
 
+@njit(cache=True)
+def _physics_rows(
+    M: np.ndarray,
+    h: np.ndarray,
+    Jf: np.ndarray,
+    Js: np.ndarray,
+    rhs: np.ndarray,
+    tau_limit: np.ndarray,
+    qdd_lower: np.ndarray,
+    qdd_upper: np.ndarray,
+    Cf: np.ndarray,
+    lf: np.ndarray,
+    uf: np.ndarray,
+):
+    """Level 0's rows (module docstring) in ``x = [v̇; f / F_u]``: ``(A, b, C, lower,
+    upper)``.
+
+    Args:
+        Jf: (12 per active sole, nv) corner-force Jacobians times FORCE_UNIT.
+        Js, rhs: the held soles' rows and their consistent right-hand side.
+        qdd_lower, qdd_upper: the joint-limit acceleration bounds over the horizon.
+        Cf, lf, uf: the friction pyramids and normal-force bounds, 20 rows per sole on
+            its 12 force variables (bounds in force units).
+    """
+    nv, n_f = M.shape[0], Jf.shape[0]
+    nj = nv - 6
+    A = np.zeros((6 + Js.shape[0], nv + n_f))
+    b = np.empty(A.shape[0])
+    # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
+    A[:6, :nv] = M[:6]
+    A[:6, nv:] = -Jf[:, :6].T
+    b[:6] = -h[:6]
+    # Stance soles: J_s v̇ = -J̇_s v - K J_s v, made consistent.
+    A[6:, :nv] = Js
+    b[6:] = rhs
+    C = np.zeros((2 * nj + Cf.shape[0], nv + n_f))
+    lower, upper = np.empty(C.shape[0]), np.empty(C.shape[0])
+    # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
+    C[:nj, :nv] = M[6:]
+    C[:nj, nv:] = -Jf[:, 6:].T
+    lower[:nj], upper[:nj] = -tau_limit - h[6:], tau_limit - h[6:]
+    # Joint limits over the horizon T: q + q̇ T + ½ q̈ T² within range.
+    for i in range(nj):
+        C[nj + i, 6 + i] = 1.0
+    lower[nj : 2 * nj], upper[nj : 2 * nj] = qdd_lower, qdd_upper
+    # Friction pyramids and normal-force bounds, each sole's on its own forces.
+    for k in range(n_f // 12):
+        rows, cols = 2 * nj + 20 * k, nv + 12 * k
+        C[rows : rows + 20, cols : cols + 12] = Cf[20 * k : 20 * k + 20]
+    lower[2 * nj :], upper[2 * nj :] = lf, uf
+    return A, b, C, lower, upper
+
+
 class WholeBodyQP:
     """Assembles and solves the prioritized whole-body problem every tick.
 
@@ -191,8 +244,7 @@ class WholeBodyQP:
         active: list[str],
     ) -> tuple[hqp.Level, np.ndarray]:
         """Level 0 and the stacked corner-force Jacobian ``J_c`` (12 per active sole, nv)."""
-        nv, nj = self.model.nv, self.model.nv - 6
-        n_f = 12 * len(active)
+        nv, n_f = self.model.nv, 12 * len(active)
         Jc = np.empty((n_f, nv))
         for k, c in enumerate(active):
             Jc[12 * k : 12 * (k + 1)] = self.contacts[c].force_jacobian(kin)
@@ -204,30 +256,29 @@ class WholeBodyQP:
             Js, drift = stance_rows([kin.J[c] for c in held], [kin.Jdot_v[c] for c in held], slack)
         else:
             Js, drift = np.zeros((0, nv)), np.zeros(0)
-        A = np.zeros((6 + len(Js), nv + n_f))
-        b = np.empty(len(A))
-        # Equations of motion, floating-base rows: [M_b  -J_c,bᵀ] x = -h_b.
-        A[:6, :nv], A[:6, nv:] = M[:6], -Jf[:, :6].T
-        b[:6] = -h[:6]
-        A[6:, :nv] = Js
-        b[6:] = consistent_rhs(Js, -drift - self.sole_damping * (Js @ v)) if held else 0.0
-        C = np.zeros((2 * nj + 20 * len(active), nv + n_f))
-        lower, upper = np.empty(len(C)), np.empty(len(C))
-        # Torque limits: τ = [M_a  -J_c,aᵀ] x + h_a.
-        C[:nj, :nv], C[:nj, nv:] = M[6:], -Jf[:, 6:].T
-        lower[:nj], upper[:nj] = -self.model.tau_limit - h[6:], self.model.tau_limit - h[6:]
+        rhs = consistent_rhs(Js, -drift - self.sole_damping * (Js @ v)) if held else np.zeros(0)
+        # Friction pyramids and normal-force bounds, 20 rows per sole.
+        friction = [self.contacts[c].force_constraints(kin) for c in active]
+        Cf, lf, uf = (
+            (np.concatenate(rows) for rows in zip(*friction, strict=True))
+            if active
+            else (np.zeros((0, 12)), np.zeros(0), np.zeros(0))
+        )
         # Joint limits over the horizon T: q + q̇ T + ½ q̈ T² within range.
-        T = self.horizon
-        q_j, qd_j = q[7:], v[6:]
-        C[nj : 2 * nj, 6:nv] = np.eye(nj)
-        lower[nj : 2 * nj] = 2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2
-        upper[nj : 2 * nj] = 2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2
-        # Friction pyramids and normal-force bounds.
-        for k, c in enumerate(active):
-            rows = slice(2 * nj + 20 * k, 2 * nj + 20 * (k + 1))
-            Cf, lf, uf = self.contacts[c].force_constraints(kin)
-            C[rows, nv + 12 * k : nv + 12 * (k + 1)] = Cf
-            lower[rows], upper[rows] = lf / FORCE_UNIT, uf / FORCE_UNIT
+        T, q_j, qd_j = self.horizon, q[7:], v[6:]
+        A, b, C, lower, upper = _physics_rows(
+            M,
+            h,
+            Jf,
+            Js,
+            rhs,
+            self.model.tau_limit,
+            2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2,
+            2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2,
+            Cf,
+            lf / FORCE_UNIT,
+            uf / FORCE_UNIT,
+        )
         level = hqp.Level(A, b, C, lower, upper, name="physics")
         return level, Jc
 
