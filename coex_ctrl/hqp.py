@@ -123,22 +123,30 @@ class Level:
     damping: float = 0.0
 
     def __post_init__(self) -> None:
-        if (self.A is None) != (self.b is None):
+        for part in ("A", "b", "C", "lower", "upper"):  # float arrays from here on
+            value = getattr(self, part)
+            if value is not None and not (
+                isinstance(value, np.ndarray) and value.dtype == np.float64
+            ):
+                object.__setattr__(self, part, np.asarray(value, dtype=float))
+        A, C = self.A, self.C
+        if (A is None) != (self.b is None):
             raise ValueError(f"level {self.name!r}: give both A and b, or neither")
-        if self.A is not None and np.shape(self.A)[0] != np.size(self.b):
+        if A is not None and (A.ndim != 2 or A.shape[0] != self.b.size):
             raise ValueError(
-                f"level {self.name!r}: A has {np.shape(self.A)[0]} rows but b has "
-                f"{np.size(self.b)} entries"
+                f"level {self.name!r}: A has shape {A.shape}, b has {self.b.size} entries: "
+                "expected A of shape (m, n) and b of m entries"
             )
-        if self.C is None and (self.lower is not None or self.upper is not None):
+        if C is None and (self.lower is not None or self.upper is not None):
             raise ValueError(f"level {self.name!r}: bounds given without C")
-        if self.C is not None:
-            m = np.shape(self.C)[0]
+        if C is not None:
+            if C.ndim != 2:
+                raise ValueError(f"level {self.name!r}: C has shape {C.shape}, not (m, n)")
             for side in ("lower", "upper"):
                 bound = getattr(self, side)
-                if bound is not None and np.size(bound) != m:
+                if bound is not None and bound.size != C.shape[0]:
                     raise ValueError(
-                        f"level {self.name!r}: C has {m} rows but {side} has {np.size(bound)}"
+                        f"level {self.name!r}: C has {C.shape[0]} rows but {side} has {bound.size}"
                     )
 
 
@@ -202,35 +210,38 @@ def _stacked(levels: list[Level], n: int) -> tuple:
     ``(A, b, C, lower, upper, a_rows, c_rows)``, level k's equality rows
     ``a_rows[k]:a_rows[k + 1]`` and inequality rows ``c_rows[k]:c_rows[k + 1]`` (one
     compiled signature for any number of levels); absent bounds are ``∓inf``."""
-    a_rows, c_rows = np.zeros(len(levels) + 1, np.int64), np.zeros(len(levels) + 1, np.int64)
-    for k, level in enumerate(levels):
+    for level in levels:
         for what, M in (("A", level.A), ("C", level.C)):
-            if M is not None and np.shape(M)[1] != n:
-                raise ValueError(
-                    f"level {level.name!r}: {what} has {np.shape(M)[1]} columns, not {n}"
-                )
-        a_rows[k + 1] = a_rows[k] + (0 if level.A is None else np.shape(level.A)[0])
-        c_rows[k + 1] = c_rows[k] + (0 if level.C is None else np.shape(level.C)[0])
-    A, b = np.empty((a_rows[-1], n)), np.empty(a_rows[-1])
-    C, lower, upper = np.empty((c_rows[-1], n)), np.empty(c_rows[-1]), np.empty(c_rows[-1])
-    for k, level in enumerate(levels):
-        a0, a1, c0, c1 = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
-        if level.A is not None:
-            A[a0:a1], b[a0:a1] = level.A, np.ravel(level.b)
-        if level.C is not None:
-            C[c0:c1] = level.C
-            lower[c0:c1] = -np.inf if level.lower is None else np.ravel(level.lower)
-            upper[c0:c1] = np.inf if level.upper is None else np.ravel(level.upper)
+            if M is not None and M.shape[1] != n:
+                raise ValueError(f"level {level.name!r}: {what} has {M.shape[1]} columns, not {n}")
+    with_A = [level for level in levels if level.A is not None]
+    with_C = [level for level in levels if level.C is not None]
+    a_rows = np.cumsum([0] + [0 if level.A is None else level.b.size for level in levels])
+    c_rows = np.cumsum([0] + [0 if level.C is None else len(level.C) for level in levels])
+    A = np.concatenate([level.A for level in with_A]) if with_A else np.empty((0, n))
+    b = np.concatenate([level.b.ravel() for level in with_A]) if with_A else np.empty(0)
+    if not with_C:
+        return A, b, np.empty((0, n)), np.empty(0), np.empty(0), a_rows, c_rows
+    C = np.concatenate([level.C for level in with_C])
+    lower = np.concatenate(
+        [np.full(len(lv.C), -np.inf) if lv.lower is None else lv.lower.ravel() for lv in with_C]
+    )
+    upper = np.concatenate(
+        [np.full(len(lv.C), np.inf) if lv.upper is None else lv.upper.ravel() for lv in with_C]
+    )
     return A, b, C, lower, upper, a_rows, c_rows
+
+
+def _level_rows(stacked: tuple, k: int) -> tuple:
+    """Level ``k`` of :func:`_stacked`'s levels: ``(A, b, C, lower, upper)`` (views)."""
+    A, b, C, lower, upper, a_rows, c_rows = stacked
+    a0, a1, c0, c1 = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
+    return A[a0:a1], b[a0:a1], C[c0:c1], lower[c0:c1], upper[c0:c1]
 
 
 def _split(stacked: tuple) -> list:
     """:func:`_stacked`'s levels again, one ``(A, b, C, lower, upper)`` per level."""
-    A, b, C, lower, upper, a_rows, c_rows = stacked
-    return [
-        (A[a0:a1], b[a0:a1], C[c0:c1], lower[c0:c1], upper[c0:c1])
-        for a0, a1, c0, c1 in zip(a_rows[:-1], a_rows[1:], c_rows[:-1], c_rows[1:], strict=True)
-    ]
+    return [_level_rows(stacked, k) for k in range(len(stacked[5]) - 1)]
 
 
 @njit(cache=True)
@@ -654,7 +665,7 @@ def _solve_cascade(
             and np.all(G[len(h_own) :, :r] @ (V.T @ z) <= h_hz + HOLD_TOL)
         ):
             assumed = (k, x, Z, G_held, h_held)
-            A, _, C, lower, upper = _split(stacked)[k]
+            A, _, C, lower, upper = _level_rows(stacked, k)
             x = x + Z @ z
             Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held, True)
             k += 1
@@ -679,7 +690,7 @@ def _solve_cascade(
             # above decided, and let the levels below use the same freedom.
             skipped.append(k)
         else:
-            A, _, C, lower, upper = _split(stacked)[k]
+            A, _, C, lower, upper = _level_rows(stacked, k)
             x = x + Z @ (V @ y[:r])
             assumed = None  # this QP held the assumed level's rows: the assumption held
             Z, G_held, h_held = _fix_level(A, C, lower, upper, Z, N, x, G_held, h_held, False)
@@ -704,7 +715,7 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         raise ValueError(f"unknown solver {solver!r}; expected one of {list(SOLVERS)}")
     if not levels:
         raise ValueError("solve needs at least one level")
-    n = next((np.shape(M)[1] for lv in levels for M in (lv.A, lv.C) if M is not None), None)
+    n = next((M.shape[1] for lv in levels for M in (lv.A, lv.C) if M is not None), None)
     if n is None:
         raise ValueError("no level has a matrix: the number of variables is unknown")
     stacked = _stacked(levels, n)

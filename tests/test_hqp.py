@@ -481,6 +481,8 @@ def test_a_zero_row_counts_as_a_constant_residual(backend: str) -> None:
 BAD_INPUTS = {
     "A rows != b entries": lambda: [Level(np.ones((2, 2)), np.ones(3))],
     "A without b": lambda: [Level(A=np.ones((1, 2)))],
+    "A not a matrix": lambda: [Level(np.ones(2), np.ones(2))],
+    "C not a matrix": lambda: [Level(C=np.ones(2), upper=np.ones(2))],
     "C rows != lower entries": lambda: [Level(C=np.ones((2, 2)), lower=np.ones(3))],
     "C rows != upper entries": lambda: [Level(C=np.ones((2, 2)), upper=np.ones(1))],
     "bounds without C": lambda: [Level(lower=np.ones(2))],
