@@ -12,7 +12,9 @@ ticks' own states on the same tree (models/coex.xml), and the tick against ``mj_
 Then the scenario runs as ``coex-sim run`` runs it (trace, metrics and ``.rrd``) for
 ``--run-duration`` simulated seconds, and its wall time is printed with where the loop
 spent it (sensors, controller, simulation, recording the trace) and what the metrics
-and files took after it. Timings are never pass/fail: the machine is noisy.
+and files took after it. A second closed-loop run of the same length times every call
+from Python into the controller's compiled kernels (numba) and into DAQP: what the tick
+would still cost without any of its Python. Timings are never pass/fail: the machine is noisy.
 
 Usage: python benchmarks/controller.py [--scenario scenarios/walk.toml] [--duration 6]
        [--solvers cascade:daqp cascade:osqp] [--run-duration 20]
@@ -21,16 +23,20 @@ Usage: python benchmarks/controller.py [--scenario scenarios/walk.toml] [--durat
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
+import sys
 import tempfile
 import time
 import warnings
 from dataclasses import replace
 from pathlib import Path
 
+import daqp
 import mujoco
 import numpy as np
 import pinocchio as pin
+from numba.core.registry import CPUDispatcher
 
 from coex_ctrl.hqp import SOLVERS
 from sim import experiment
@@ -89,6 +95,40 @@ def measure(scenario: Scenario, duration: float) -> tuple[dict[str, np.ndarray],
     return {k: np.asarray(v) for k, v in rows.items()}, states
 
 
+@contextlib.contextmanager
+def timed_compiled_calls():
+    """Time every call from Python into a numba kernel of the controller (``coex_ctrl``)
+    and into ``daqp.solve`` while inside: yields ``{"kernels": [s, calls], "daqp": [s, calls]}``.
+    The kernels must be compiled already (a compile inside would see the timers)."""
+    spent = {"kernels": [0.0, 0], "daqp": [0.0, 0]}
+
+    def timer(f, key):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = f(*args, **kwargs)
+            spent[key][0] += time.perf_counter() - t0
+            spent[key][1] += 1
+            return out
+
+        return timed
+
+    patched = [(daqp, "solve", daqp.solve, "daqp")]
+    for name, module in list(sys.modules.items()):
+        if name.split(".")[0] == "coex_ctrl":
+            patched += [
+                (module, attr, f, "kernels")
+                for attr, f in vars(module).items()
+                if isinstance(f, CPUDispatcher)
+            ]
+    for owner, attr, f, key in patched:
+        setattr(owner, attr, timer(f, key))
+    try:
+        yield spent
+    finally:
+        for owner, attr, f, _ in patched:
+            setattr(owner, attr, f)
+
+
 def pinocchio_times(states: list) -> np.ndarray:
     """Pinocchio's time (s) for the dynamics set at each state (models/coex.xml's tree)."""
     path = str(ROOT / "models" / "coex.xml")
@@ -140,6 +180,16 @@ def main() -> None:
             f"vs {1e3 * np.median(ref):.3f} ms); tick / mj_step: "
             f"{np.median(r['tick']) / np.median(r['mj_step']):.0f}; tick mean "
             f"{1e3 * np.mean(r['tick']):.3f} ms"
+        )
+        with timed_compiled_calls() as spent:
+            timed, _ = measure(run, args.duration)
+        ticks, mean = len(timed["tick"]), 1e3 * np.mean(timed["tick"])
+        kernels, solver_calls = spent["kernels"], spent["daqp"]
+        print(
+            f"{'':13s} compiled, timed from Python (a second run): numba kernels "
+            f"{1e3 * kernels[0] / ticks:.3f} ms a tick ({kernels[1] / ticks:.1f} calls), "
+            f"DAQP {1e3 * solver_calls[0] / ticks:.3f} ms ({solver_calls[1] / ticks:.1f} "
+            f"calls), of a tick mean of {mean:.3f} ms in that run"
         )
     if args.run_duration > 0:
         full = scenario.replace(duration=args.run_duration)
