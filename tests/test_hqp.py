@@ -652,3 +652,58 @@ def test_a_level_assumed_met_whose_rows_cannot_hold_is_solved_after_all(
     # Level 1's QP in x1 (infeasible, and with both retry margins), then level 0's in
     # (x0, x1, its row's violation); level 1's least-squares step then holds.
     assert sizes == [1, 1, 1, 3]
+
+
+def _lq_cases() -> Iterator[np.ndarray]:
+    """Random matrices of the cascade's shapes, half of them with a dependent row, plus
+    the edge cases: no rows, no columns, a zero matrix."""
+    rng = np.random.default_rng(SEED + 7)
+    for _ in range(120):
+        m, r = int(rng.integers(1, 25)), int(rng.integers(1, 40))
+        M = rng.standard_normal((m, r))
+        if m > 2 and rng.random() < 0.5:
+            M[-1] = M[0] - 2.0 * M[1]
+        yield M
+    yield from (np.zeros((0, 5)), np.zeros((3, 0)), np.zeros((4, 6)))
+
+
+def test_lq_gives_the_svds_rank_row_space_and_null_space() -> None:
+    """hqp._lq against numpy's SVD with the same RANK_TOL: the same rank, Q orthogonal,
+    B = M Q1, M N = 0, and N spanning the SVD's null space (equal projectors)."""
+    for M in _lq_cases():
+        m, r = M.shape
+        B, reflectors, N = hqp._lq(M)
+        sv = np.linalg.svd(M, compute_uv=False) if M.size else np.zeros(0)
+        rank = int(np.sum(sv > hqp.RANK_TOL * max(1.0, sv[0]))) if sv.size else 0
+        assert B.shape == (m, rank) and N.shape == (r, r - rank)
+        Q = hqp._q_columns(reflectors, r, 0)
+        np.testing.assert_allclose(Q.T @ Q, np.eye(r), atol=1e-13)
+        np.testing.assert_allclose(Q[:, rank:], N, atol=1e-13)
+        np.testing.assert_allclose(M @ Q[:, :rank], B, atol=1e-12)
+        np.testing.assert_allclose(M @ N, 0.0, atol=1e-12)
+        if m and r:
+            _, _, Vt = np.linalg.svd(M)
+            N_svd = Vt[rank:].T
+            np.testing.assert_allclose(N @ N.T, N_svd @ N_svd.T, atol=1e-12)
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.05])
+def test_the_lq_least_squares_step_is_the_svds(damping: float) -> None:
+    """The step z = Q1 R⁻¹ d from hqp._lq and hqp._damped_qr is the (damped) minimum-norm
+    least-squares step of the SVD, V1 diag(s / (s² + λ²)) U1ᵀ c; and RᵀR = BᵀB + λ²."""
+    rng = np.random.default_rng(SEED + 8)
+    for M in _lq_cases():
+        m, r = M.shape
+        c = rng.standard_normal(m)
+        B, reflectors, _ = hqp._lq(M)
+        R, d = hqp._damped_qr(B, c, damping)
+        k = B.shape[1]
+        np.testing.assert_allclose(R.T @ R, B.T @ B + damping**2 * np.eye(k), atol=1e-12)
+        z = hqp._apply_q1(reflectors, hqp._back_substitute(R, d), r)
+        if k:
+            U, s, Vt = np.linalg.svd(M, full_matrices=False)
+            U1, s1, V1 = U[:, :k], s[:k], Vt[:k].T
+            z_svd = V1 @ (s1 * (U1.T @ c) / (s1**2 + damping**2))
+        else:
+            z_svd = np.zeros(r)
+        np.testing.assert_allclose(z, z_svd, atol=1e-11 * (1.0 + np.abs(z_svd).max(initial=0.0)))
