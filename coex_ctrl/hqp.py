@@ -557,10 +557,9 @@ def _level_qp(
     # Hessian whose zero entries are the freedom the level leaves.
     rank = B.shape[1]
     Q = _q_columns(reflectors, r, 0)
-    Q1 = np.ascontiguousarray(Q[:, :rank])
     V, V_inv = Q.copy(), np.ascontiguousarray(Q.T)
-    V[:, :rank] = Q1 @ _back_substitute(R, np.eye(rank))
-    V_inv[:rank] = R @ np.ascontiguousarray(Q1.T)
+    V[:, :rank] = Q[:, :rank] @ _back_substitute(R, np.eye(rank))
+    V_inv[:rank] = R @ Q[:, :rank].T
     hessian = np.empty(r + m)
     hessian[:rank] = 1.0
     hessian[rank:r] = damping**2
