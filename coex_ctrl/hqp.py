@@ -21,16 +21,14 @@ Two back-ends, chosen by name in :func:`solve`:
   higher levels fixed, ``x = x* + Z z``: their equality rows and their violated
   inequality rows (the optimal violations are unique, so those rows' values are fixed).
   Their other inequality rows stay as constraints, relaxed by any violation below
-  ``FIX_TOL``. A level's rows are reduced by a rank-revealing LQ decomposition
-  (Householder reflections, rows pivoted), which gives its least-squares step and the
-  null space left to the levels below; its QP, when one is needed, is posed in that
-  basis, where the Hessian is zero on the freedom the level leaves: DAQP's
-  semi-proximal iterations then act on those entries only, within the one call. A level whose
+  ``FIX_TOL``. A level's QP is posed in the basis of the level's singular vectors,
+  where the Hessian is diagonal: DAQP's semi-proximal iterations then act on its zero
+  entries only (the freedom the level leaves), within the one call. A level whose
   inequalities can all hold on its least-squares set (the physics level, nearly always)
   is assumed met and solves no QP: the next level's QP holds its rows, and the cascade
-  goes back to solve it only if that QP is infeasible. The levels' linear algebra (the
-  LQ decompositions, null spaces, the rows held from above) is compiled by numba
-  (``njit``, cached on disk after the first call); the QPs are the solvers' own.
+  goes back to solve it only if that QP is infeasible. The levels' linear
+  algebra (SVDs, null spaces, the rows held from above) is compiled by numba (``njit``,
+  cached on disk after the first call); the QPs are the solvers' own.
 
 A failed solve never raises: the result carries ``status`` and the best ``x`` found
 (NaN if none).
@@ -50,7 +48,7 @@ __all__ = ["SOLVERS", "HQPResult", "Level", "LevelResidual", "solve"]
 
 SOLVERS = ("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp")
 INF = 1e30  # DAQP's infinity
-RANK_TOL = 1e-4  # relative threshold of the rank: singular values, or _lq's row norms
+RANK_TOL = 1e-4  # relative singular-value threshold of the null-space basis
 FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
 ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the solution
@@ -357,143 +355,8 @@ def _solve_daqp_native(parts: list, n: int) -> tuple[np.ndarray, str]:
 
 @njit(cache=True)
 def _null_space(M: np.ndarray) -> np.ndarray:
-    """Orthonormal basis (columns) of the numerical null space of M (:func:`_lq`)."""
-    return _lq(M)[2]
-
-
-@njit(cache=True)
-def _lq(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A rank-revealing LQ decomposition of M (m x r): ``M Q = [B 0]``.
-
-    ``Q = H_0 ⋯ H_{k-1}`` is a product of Householder reflections applied from the right,
-    each zeroing one row beyond its pivot column; the rows are taken in order of their
-    remaining norm (row pivoting, as in Escande, Mansard and Wieber's HQP decomposition)
-    until the largest remaining norm is at most RANK_TOL times max(1, the first row's):
-    k is M's numerical rank.
-
-    Returns ``B = M Q1`` (m x k), the reflectors' unit vectors (k x r, vector j zero
-    before entry j; :func:`_apply_q1`) and ``N`` (r x (r - k)), the rest of Q: an
-    orthonormal basis of M's numerical null space, ``Q = [Q1 N]``.
-    """
-    m, r = M.shape
-    W = M.copy()  # becomes M Q, row by row
-    reflectors = np.zeros((min(m, r), r))
-    rest = np.empty(m)  # each row's squared norm beyond the columns done
-    for i in range(m):
-        rest[i] = np.sum(W[i] ** 2)
-    done = np.zeros(m, dtype=np.bool_)
-    k, first = 0, 0.0
-    while k < min(m, r):
-        p, best = -1, -1.0
-        for i in range(m):
-            if not done[i] and rest[i] > best:
-                p, best = i, rest[i]
-        norm = np.sqrt(best)
-        first = norm if k == 0 else first
-        if norm <= RANK_TOL * max(1.0, first):
-            break
-        done[p] = True
-        # H_k = I - 2 v vᵀ sends row p's entries k.. to (alpha, 0, ..., 0).
-        alpha = -norm if W[p, k] > 0.0 else norm
-        v = reflectors[k]
-        v[k:] = W[p, k:]
-        v[k] -= alpha
-        length = np.sqrt(np.sum(v[k:] ** 2))
-        if length > 0.0:
-            v[k:] /= length
-        W[p, k] = alpha
-        W[p, k + 1 :] = 0.0
-        for i in range(m):  # rows done earlier are zero from column k on
-            if not done[i]:
-                d = 0.0
-                for c in range(k, r):
-                    d += W[i, c] * v[c]
-                d *= 2.0
-                left = 0.0
-                for c in range(k, r):
-                    W[i, c] -= d * v[c]
-                    left += W[i, c] * W[i, c] if c > k else 0.0
-                rest[i] = left
-        k += 1
-    reflectors = reflectors[:k].copy()
-    return np.ascontiguousarray(W[:, :k]), reflectors, _q_columns(reflectors, r, k)
-
-
-@njit(cache=True)
-def _q_columns(reflectors: np.ndarray, r: int, first: int) -> np.ndarray:
-    """Columns ``first, …, r - 1`` of :func:`_lq`'s ``Q = H_0 ⋯ H_{k-1}`` (r x r): the
-    reflections applied, last first, to those columns of the identity."""
-    Q = np.zeros((r, r - first))
-    for j in range(r - first):
-        Q[first + j, j] = 1.0
-    w = np.empty(r - first)
-    for j in range(len(reflectors) - 1, -1, -1):
-        v = reflectors[j]
-        w[:] = 0.0  # w = vᵀ Q, then Q -= 2 v w
-        for c in range(j, r):
-            for col in range(r - first):
-                w[col] += v[c] * Q[c, col]
-        for c in range(j, r):
-            for col in range(r - first):
-                Q[c, col] -= 2.0 * v[c] * w[col]
-    return Q
-
-
-@njit(cache=True)
-def _apply_q1(reflectors: np.ndarray, y: np.ndarray, r: int) -> np.ndarray:
-    """``Q1 y`` for :func:`_lq`'s reflectors: ``H_0 ⋯ H_{k-1} [y; 0]`` (length r)."""
-    u = np.zeros(r)
-    u[: len(y)] = y
-    for j in range(len(y) - 1, -1, -1):
-        _reflect(u, reflectors[j], j)
-    return u
-
-
-@njit(cache=True)
-def _reflect(u: np.ndarray, v: np.ndarray, j: int) -> None:
-    """``u[j:] -= 2 (v[j:] · u[j:]) v[j:]`` in place (a Householder reflection)."""
-    d = 0.0
-    for c in range(j, len(u)):
-        d += v[c] * u[c]
-    for c in range(j, len(u)):
-        u[c] -= 2.0 * d * v[c]
-
-
-@njit(cache=True)
-def _damped_qr(B: np.ndarray, c: np.ndarray, damping: float) -> tuple[np.ndarray, np.ndarray]:
-    """``R`` (k x k, upper triangular) and ``d`` with ``‖B y - c‖² + damping² ‖y‖² =
-    ‖R y - d‖² + const`` for B (m x k) of full column rank: Householder QR of
-    ``[B; damping I]`` (the normal equations would square B's conditioning)."""
-    m, k = B.shape
-    rows = m + k if damping > 0.0 else m
-    T = np.zeros((k, rows))  # [B; damping I]ᵀ: column j of the stack is row j here
-    T[:, :m] = B.T
-    for j in range(k):
-        if damping > 0.0:
-            T[j, m + j] = damping
-    rhs = np.zeros(rows)
-    rhs[:m] = c
-    v = np.empty(rows)
-    for j in range(k):  # reflection j zeroes column j below the diagonal
-        norm = np.sqrt(np.sum(T[j, j:] ** 2))
-        if norm == 0.0:
-            continue
-        v[j:] = T[j, j:]
-        v[j] += norm if v[j] > 0.0 else -norm
-        v[j:] /= np.sqrt(np.sum(v[j:] ** 2))
-        for col in range(j, k):
-            _reflect(T[col], v, j)
-        _reflect(rhs, v, j)
-    return np.ascontiguousarray(T[:, :k].T), rhs[:k].copy()
-
-
-@njit(cache=True)
-def _back_substitute(R: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """``R⁻¹ d`` for R upper triangular (d a vector, or a matrix column by column)."""
-    y = np.zeros_like(d)
-    for j in range(len(R) - 1, -1, -1):
-        y[j] = (d[j] - R[j, j + 1 :] @ y[j + 1 :]) / R[j, j]
-    return y
+    """Orthonormal basis (columns) of the null space of M."""
+    return _row_space(M)[3]
 
 
 @njit(cache=True)
@@ -516,6 +379,24 @@ def _found(solution: qpsolvers.Solution) -> bool:
 
 
 @njit(cache=True)
+def _row_space(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``M = U1 diag(s) V1ᵀ`` over the singular values kept by RANK_TOL, and an
+    orthonormal basis ``N`` of the rest (M's numerical null space), from one SVD."""
+    n = M.shape[1]
+    if M.shape[0] == 0 or n == 0:
+        return np.zeros((M.shape[0], 0)), np.zeros(0), np.zeros((n, 0)), np.eye(n)
+    U, sv, Vt = np.linalg.svd(M)
+    rank = int(np.sum(sv > RANK_TOL * max(1.0, sv[0])))
+    V = np.ascontiguousarray(Vt.T)
+    return (
+        np.ascontiguousarray(U[:, :rank]),
+        sv[:rank].copy(),
+        np.ascontiguousarray(V[:, :rank]),
+        np.ascontiguousarray(V[:, rank:]),
+    )
+
+
+@njit(cache=True)
 def _level_qp(
     A: np.ndarray,
     b: np.ndarray,
@@ -532,40 +413,34 @@ def _level_qp(
 
     Returns the minimum-norm (damped) least-squares step ``z``, the null space ``N`` of
     ``A Z`` and, when that step breaks an inequality (by more than HOLD_TOL) and the
-    level has something to choose, the level's QP in the variables (u, w), ``z = V u``
-    (``u = V_inv z``): the diagonal of its Hessian, its linear term, and its rows
-    ``G (u, w) <= h``, the first ``len(h_own)`` the level's own, the others the held
+    level has something to choose, the level's QP in the variables (y, w),
+    ``z = V y``: the diagonal of its Hessian, its linear term, and its rows
+    ``G (y, w) <= h``, the first ``len(h_own)`` the level's own, the others the held
     rows (``h_hz``, relative to ``x``); otherwise V is empty.
     """
     r, m = Z.shape[1], len(lower)
     AZ = A @ Z
     residual = b - A @ x
-    # The level's cost in the basis of AZ's rank-revealing LQ, AZ [Q1 N] = [B 0],
-    # z = V y = Q1 y1 + N y0: ½‖AZ z - residual‖² + ½λ²‖z‖² = ½ y1ᵀ (BᵀB + λ²) y1
-    # - (Bᵀ residual)ᵀ y1 + ½λ²‖y0‖² + const, zero on AZ's null space when the level is
-    # not damped. Its least-squares step: y0 = 0, y1 from a QR of [B; λ I].
-    B, reflectors, N = _lq(AZ)
-    R, d = _damped_qr(B, residual, damping)
-    z = _apply_q1(reflectors, _back_substitute(R, d), r)
+    # The level's cost in the basis of AZ's SVD, z = V y = V1 y1 + N y0:
+    # ½‖AZ z - residual‖² + ½λ²‖z‖² = ½ Σ (s² + λ²) y1² - (s U1ᵀ residual)ᵀ y1 + ½λ²‖y0‖²,
+    # a diagonal Hessian, zero on AZ's null space when the level is not damped.
+    U1, s, V1, N = _row_space(AZ)
+    c = s * (U1.T @ residual)
+    z = V1 @ (c / (s**2 + damping**2))
     G_own, h_own = _one_sided(C @ Z, C @ x, lower, upper)
     G_hz, h_hz = G_held @ Z, h_held - G_held @ x
     feasible = np.all(G_own @ z <= h_own + HOLD_TOL) and np.all(G_hz @ z <= h_hz + HOLD_TOL)
     if feasible or (m == 0 and not np.any(AZ)):
         empty = np.zeros((0, 0))
-        return z, N, empty, empty, np.zeros(0), np.zeros(0), empty, np.zeros(0), np.zeros(0)
-    # Its QP in u = (R y1, y0), z = V u: ½‖u1‖² - dᵀ u1 + ½λ²‖y0‖² + ½‖w‖², a diagonal
-    # Hessian whose zero entries are the freedom the level leaves.
-    rank = B.shape[1]
-    Q = _q_columns(reflectors, r, 0)
-    V, V_inv = Q.copy(), np.ascontiguousarray(Q.T)
-    V[:, :rank] = Q[:, :rank] @ _back_substitute(R, np.eye(rank))
-    V_inv[:rank] = R @ Q[:, :rank].T
+        return z, N, empty, np.zeros(0), np.zeros(0), empty, np.zeros(0), np.zeros(0)
+    rank = len(s)
+    V = np.hstack((V1, N))
     hessian = np.empty(r + m)
-    hessian[:rank] = 1.0
+    hessian[:rank] = s**2 + damping**2
     hessian[rank:r] = damping**2
     hessian[r:] = 1.0
     q = np.zeros(r + m)
-    q[:rank] = -d
+    q[:rank] = -c
     n_own, n_held = len(h_own), len(h_hz)
     G = np.zeros((n_own + n_held, r + m))
     G[:n_own, :r] = G_own @ V
@@ -577,7 +452,7 @@ def _level_qp(
     for i in np.flatnonzero(np.isfinite(lower)):
         G[k, r + i] = -1.0
         k += 1
-    return z, N, V, V_inv, hessian, q, G, h_own, h_hz
+    return z, N, V, hessian, q, G, h_own, h_hz
 
 
 @njit(cache=True)
@@ -625,8 +500,7 @@ def _daqp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, attempts: 
 
 
 def _proximal_qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
-    """A minimiser of a convex QP whose Hessian ``P`` is zero on some variables (rows and
-    columns), by an outer proximal loop.
+    """A minimiser of a convex QP with a diagonal Hessian ``P``, by an outer proximal loop.
 
     Proximal point iterations on the variables u where P is zero, ``y+ = argmin ½ yᵀ P y
     + qᵀ y + ½ ρ ‖u - u_j‖²``, each a strictly convex QP, converge to a minimiser at a
@@ -703,43 +577,43 @@ def _levels_until_qp(
         ea, eb, ca, cb = a_rows[k], a_rows[k + 1], c_rows[k], c_rows[k + 1]
         A_k, C_k = np.ascontiguousarray(A[ea:eb]), np.ascontiguousarray(C[ca:cb])
         lower_k, upper_k = lower[ca:cb].copy(), upper[ca:cb].copy()
-        z, N, V, V_inv, hessian, q, G, h_own, h_hz = _level_qp(
+        z, N, V, hessian, q, G, h_own, h_hz = _level_qp(
             A_k, b[ea:eb].copy(), C_k, lower_k, upper_k, Z, x, G_held, h_held, dampings[k]
         )
         if V.size:
-            return k, x, Z, G_held, h_held, z, N, V, V_inv, hessian, q, G, h_own, h_hz
+            return k, x, Z, G_held, h_held, z, N, V, hessian, q, G, h_own, h_hz
         x = x + Z @ z
         Z, G_held, h_held = _fix_level(A_k, C_k, lower_k, upper_k, Z, N, x, G_held, h_held, False)
         k += 1
     empty, none = np.zeros((0, 0)), np.zeros(0)
-    return n_levels, x, Z, G_held, h_held, none, empty, empty, empty, none, none, empty, none, none
+    return n_levels, x, Z, G_held, h_held, none, empty, empty, none, none, empty, none, none
 
 
 def _level_solution(
     hessian: np.ndarray,
     q: np.ndarray,
     G: np.ndarray,
-    V_inv: np.ndarray,
+    V: np.ndarray,
     h_own: np.ndarray,
     h_hz: np.ndarray,
     solver: str,
 ) -> np.ndarray | None:
-    """A level's QP (:func:`_level_qp`) solved by ``solver``: its solution in (u, w), or
+    """A level's QP (:func:`_level_qp`) solved by ``solver``: its solution in (y, w), or
     None if it is reported infeasible with every held-row margin."""
-    r = len(V_inv)
-    W = np.eye(len(q))  # (u, w) = W (z, w)
-    if solver == "daqp":  # in u: its proximal iterations act on the flat y0 only
-        P = np.diag(hessian)
+    r = len(V)
+    if solver == "daqp":  # in y: its proximal iterations act on the flat y0 only
+        W, P = np.eye(len(q)), np.diag(hessian)
     else:  # in (z, w): OSQP and ProxQP converge better on the level's own axes
-        W[:r, :r] = V_inv
-        P, q, G = W.T @ (hessian[:, None] * W), W.T @ q, G @ W
+        W = np.eye(len(q))
+        W[:r, :r] = V
+        P, q, G = (W * hessian) @ W.T, W @ q, G @ W.T
     for margin in (_MARGIN[solver], *_HELD_RETRY):
         # Room for a first-order solver's accuracy; then, at a degenerate vertex where
         # the held rows' round-off makes the QP look infeasible, a little more (still
         # far below FIX_TOL).
         y = _qp(P, q, G, np.concatenate((h_own, h_hz + margin)), solver)
         if y is not None:
-            return W @ y
+            return W.T @ y
     return None
 
 
@@ -751,10 +625,10 @@ def _solve_cascade(
     Level k in the variables (z, w), x = x* + Z z and w the violations of its m rows:
     minimise ½‖A Z z - (b - A x*)‖² + ½‖w‖² subject to ``lower - w <= C x <= upper + w``
     and the satisfied inequality rows of the levels above, posed in the basis of the
-    level's LQ decomposition (:func:`_level_qp`), where its Hessian is zero on the
-    level's freedom, for every back-end. When the minimum-norm least-squares step already
-    satisfies every inequality, it is a solution of that QP and no QP is solved: the
-    levels run compiled up to the next one that needs its QP (:func:`_levels_until_qp`).
+    level's singular vectors (:func:`_level_qp`), where its Hessian is diagonal, for every
+    back-end. When the minimum-norm least-squares step already satisfies every
+    inequality, it is a solution of that QP and no QP is solved: the levels run compiled
+    up to the next one that needs its QP (:func:`_levels_until_qp`).
 
     A level whose least-squares step breaks only its own inequality rows (not damped, the
     held rows met) is first assumed met: if some point of its least-squares set meets all
@@ -776,7 +650,7 @@ def _solve_cascade(
     doubted: set[int] = set()  # levels whose assumption failed
     k = 0
     while True:
-        k, x, Z, G_held, h_held, z, N, V, V_inv, hessian, q, G, h_own, h_hz = _levels_until_qp(
+        k, x, Z, G_held, h_held, z, N, V, hessian, q, G, h_own, h_hz = _levels_until_qp(
             stacked, dampings, k, x, Z, G_held, h_held
         )
         r = Z.shape[1]
@@ -788,7 +662,7 @@ def _solve_cascade(
             and k not in doubted
             and dampings[k] == 0.0
             and len(h_own)
-            and np.all(G[len(h_own) :, :r] @ (V_inv @ z) <= h_hz + HOLD_TOL)
+            and np.all(G[len(h_own) :, :r] @ (V.T @ z) <= h_hz + HOLD_TOL)
         ):
             assumed = (k, x, Z, G_held, h_held)
             A, _, C, lower, upper = _level_rows(stacked, k)
@@ -798,11 +672,7 @@ def _solve_cascade(
             continue
         # The least-squares step breaks an inequality and the level has something to
         # choose: solve its QP (none when the levels are done).
-        y = (
-            None
-            if k == len(dampings)
-            else _level_solution(hessian, q, G, V_inv, h_own, h_hz, solver)
-        )
+        y = None if k == len(dampings) else _level_solution(hessian, q, G, V, h_own, h_hz, solver)
         if y is None and assumed is not None:
             # The assumed level's rows cannot all hold (this QP is infeasible, or the
             # cascade ended without meeting them): go back and solve its QP.
