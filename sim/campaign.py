@@ -37,11 +37,14 @@ scheduler address, on a Dask distributed cluster (:class:`dask.distributed.Clien
 Workers only compute: they return the metrics and the files' bytes, and this process
 writes them, so the cluster's workers need no shared file system. A run that falls is a
 result; a task that raises is a failure, its traceback kept in ``<key>.error.txt`` and
-retried on the next invocation.
+retried on the next invocation. The local pool's workers end with this process (on
+Linux, the kernel signals them when it dies, however it is stopped): a killed campaign
+leaves no worker running its task on, and resumes from the cache.
 """
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import hashlib
 import importlib.metadata
@@ -50,6 +53,8 @@ import itertools
 import json
 import os
 import platform
+import signal
+import sys
 import time
 import traceback
 from collections.abc import Iterator
@@ -548,6 +553,20 @@ def _invocations(out: Path) -> list[dict]:
 # -- execution ----------------------------------------------------------------------------
 
 
+_PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal this process gets when its parent dies
+
+
+def _end_with_parent(parent: int) -> None:
+    """Pool worker initializer: on Linux, have the kernel send this worker SIGTERM when
+    the campaign's process ``parent`` dies (a worker otherwise finishes its task as an
+    orphan, and its result is lost anyway)."""
+    if not sys.platform.startswith("linux"):
+        return
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:  # the parent died before the prctl call
+        os._exit(1)
+
+
 class _Executor:
     """The local process pool or a Dask client, started on the first tasks to run and
     kept for the campaign's rounds."""
@@ -580,7 +599,12 @@ class _Executor:
         else:
             if self._pool is None:
                 context = get_context("spawn")  # no fork of a process holding threads
-                self._pool = ProcessPoolExecutor(self.workers or os.cpu_count(), mp_context=context)
+                self._pool = ProcessPoolExecutor(
+                    self.workers or os.cpu_count(),
+                    mp_context=context,
+                    initializer=_end_with_parent,
+                    initargs=(os.getpid(),),
+                )
             futures = {self._pool.submit(run_task, t.scenario, self.rrd): t for t in pending}
             done = futures_completed(futures)
         for future in done:

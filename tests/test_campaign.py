@@ -4,6 +4,11 @@ LocalCluster, the cache on a second invocation, resuming, and the report."""
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -176,6 +181,63 @@ def test_an_interrupted_campaign_resumes_with_the_missing_run(small, tmp_path):
     (folder / "runs" / f"{lost}.metrics.json").unlink()  # killed before its metrics
     resumed = run_campaign(spec, folder, workers=1, progress=False)
     assert resumed.ran == [lost] and len(resumed.cached) == 5
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the process ended meanwhile
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_campaign_leaves_no_worker_running(tmp_path):
+    """SIGTERM to the campaign's process, while its two workers are in 60 s runs: the
+    workers end with it instead of finishing their runs as orphans."""
+    spec = _spec_file(
+        tmp_path,
+        SMALL.replace('"paper_push.toml', '"paper_free.toml')
+        .replace('analysis = "paper"', 'analysis = "none"')
+        .replace('["zif", "bac", "cmc"]', '["zif"]')
+        .replace("duration = 5.5", "duration = 60.0"),
+    )
+    out = tmp_path / "out"
+    code = f"from sim.cli import main; main(['campaign', {str(spec)!r}, '--out', {str(out)!r}, "
+    code += "'--workers', '2', '--quiet'])"
+    parent = subprocess.Popen([sys.executable, "-c", code], cwd=REPO)
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 120
+        while len(workers) < 2 and time.monotonic() < deadline:  # the pool (and its tracker)
+            time.sleep(0.5)
+            workers = _children(parent.pid)
+        assert len(workers) >= 2, "the campaign started no pool"
+        time.sleep(2.0)  # the tasks are in the workers' queue by now
+        workers = _children(parent.pid)
+        assert json.loads((out / "campaign.json").read_text())["state"] == "running"
+        parent.send_signal(signal.SIGTERM)
+        parent.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while any(map(_alive, workers)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(map(_alive, workers)), "workers still running after the campaign ended"
+    finally:
+        parent.kill()
+        for pid in filter(_alive, workers):
+            os.kill(pid, signal.SIGKILL)
 
 
 def test_the_report_has_the_anova_table_and_the_plots(small, capsys):
