@@ -64,17 +64,24 @@ PARTS = (
 TIMED = ("kinematics", "model", "gait", "feedback", "build", "solve")
 
 
-def measure(scenario: Scenario, duration: float) -> tuple[dict[str, np.ndarray], list]:
-    """Per-tick part times (s) of one closed-loop run, and the ticks' (q, v)."""
+def measure(
+    scenario: Scenario, duration: float, spent: dict | None = None
+) -> tuple[dict[str, np.ndarray], list]:
+    """Per-tick part times (s) of one closed-loop run, and the ticks' (q, v).
+
+    With ``spent`` (the running totals of :func:`timed_compiled_calls`), also each tick's
+    time in the numba kernels and in DAQP (``"kernels"``, ``"daqp"``).
+    """
     world = experiment.make_world(scenario)
     controller = experiment.build_controller(
         scenario, experiment.controller_model(scenario, world.wearer)
     )
     sensors = Sensors(world.model, world.foot_geoms, world.sole_sites)
     m, d = world.model, world.data
-    rows: dict[str, list] = {k: [] for k in (*PARTS, "failed")}
+    rows: dict[str, list] = {k: [] for k in (*PARTS, "failed", *(spent or ()))}
     states = []
     for _ in range(round(duration / m.opt.timestep)):
+        before = {k: v[0] for k, v in (spent or {}).items()}
         t0 = time.perf_counter()
         state = sensors.read(d)
         t1 = time.perf_counter()
@@ -91,6 +98,8 @@ def measure(scenario: Scenario, duration: float) -> tuple[dict[str, np.ndarray],
         rows["rest"].append(t2 - t1 - sum(parts.values()))
         rows["mj_step"].append(t3 - t2)
         rows["failed"].append(command.diagnostics["qp_status"] == 1)
+        for key, total in before.items():
+            rows[key].append(spent[key][0] - total)
         states.append((state.q.copy(), state.v.copy()))
     return {k: np.asarray(v) for k, v in rows.items()}, states
 
@@ -182,14 +191,22 @@ def main() -> None:
             f"{1e3 * np.mean(r['tick']):.3f} ms"
         )
         with timed_compiled_calls() as spent:
-            timed, _ = measure(run, args.duration)
+            timed, _ = measure(run, args.duration, spent)
         ticks, mean = len(timed["tick"]), 1e3 * np.mean(timed["tick"])
         kernels, solver_calls = spent["kernels"], spent["daqp"]
+        compiled = 1e3 * (timed["kernels"] + timed["daqp"])
         print(
             f"{'':13s} compiled, timed from Python (a second run): numba kernels "
             f"{1e3 * kernels[0] / ticks:.3f} ms a tick ({kernels[1] / ticks:.1f} calls), "
             f"DAQP {1e3 * solver_calls[0] / ticks:.3f} ms ({solver_calls[1] / ticks:.1f} "
             f"calls), of a tick mean of {mean:.3f} ms in that run"
+        )
+        print(
+            f"{'':13s} compiled work of a tick, kernels + DAQP: median "
+            f"{np.median(compiled):.3f}, p99 {np.percentile(compiled, 99):.3f} ms (DAQP "
+            f"alone: p99 {1e3 * np.percentile(timed['daqp'], 99):.3f} ms; over 1 ms in "
+            f"{100 * np.mean(compiled > 1.0):.1f} % of the ticks), against the tick's "
+            f"targets of 0.5 ms median and 1 ms p99"
         )
     if args.run_duration > 0:
         full = scenario.replace(duration=args.run_duration)

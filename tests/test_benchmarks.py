@@ -33,3 +33,17 @@ def test_timed_compiled_calls_counts_kernel_and_daqp_calls_then_restores_them() 
     assert spent["daqp"][1] >= 1
     assert spatial.cross is original_cross and isinstance(spatial.cross, CPUDispatcher)
     assert daqp.solve is original_solve
+
+
+def test_measure_splits_the_compiled_time_by_tick() -> None:
+    """Given the timers' totals, the closed-loop measurement records each tick's time in
+    the kernels and in DAQP: one entry a tick, every tick in the kernels (Table I at
+    least), and no more than the timers counted in all."""
+    bench = _controller_bench()
+    scenario = bench.load_scenario(bench.ROOT / "scenarios" / "walk.toml")
+    with bench.timed_compiled_calls() as spent:
+        rows, states = bench.measure(scenario, 0.02, spent)
+    assert len(rows["kernels"]) == len(rows["daqp"]) == len(rows["tick"]) == len(states) == 20
+    assert np.all(rows["kernels"] > 0.0) and np.all(rows["daqp"] >= 0.0)
+    assert rows["kernels"].sum() <= spent["kernels"][0] and rows["daqp"].sum() <= spent["daqp"][0]
+    assert np.all(rows["kernels"] + rows["daqp"] < rows["tick"] + rows["sensors"])
