@@ -78,12 +78,17 @@ _TIGHT = {
 # entries and stop when a step moves x by less than eta_prox / eps_prox (eps_prox 1e-6 by
 # default): 1e-7 first, as far as the physics level's equalities need (tests/test_hqp.py,
 # single-support physics), within 1000 iterations; where that tolerance is below what a
-# level's round-off lets the iterations reach, 1e-6. Then the retries (see _qp).
+# level's round-off lets the iterations reach, 1e-6, within 5000 (on 3667 hierarchies
+# captured from the walks, the retries that succeeded took up to 4246 iterations). Then the
+# looser primal tolerances for a false infeasibility (see _qp), within 1000 iterations
+# again: on those hierarchies they succeeded within 175, and the 5000 they had only made
+# the attempts that stop at the limit five times as long (the slowest tick's DAQP time
+# 80 -> 58 ms, the same solutions).
 _DAQP_SETTINGS = (
     {"primal_tol": 1e-9, "eta_prox": 1e-13, "iter_limit": 1000},
     {"primal_tol": 1e-9, "eta_prox": 1e-12, "iter_limit": 5000},
-    {"primal_tol": 1e-7, "eta_prox": 1e-12, "iter_limit": 5000},
-    {"primal_tol": 1e-7, "eta_prox": 1e-12, "eps_prox": 1e-6, "iter_limit": 5000},
+    {"primal_tol": 1e-7, "eta_prox": 1e-12, "iter_limit": 1000},
+    {"primal_tol": 1e-7, "eta_prox": 1e-12, "eps_prox": 1e-6, "iter_limit": 1000},
 )
 # The outer proximal loop's strictly convex QPs (see _proximal_qp), with the same retries.
 _DAQP_CONVEX_SETTINGS = (
