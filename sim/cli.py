@@ -49,6 +49,9 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.log) if args.log else Path("out") / f"{scenario.name}_w{scenario.wearer}"
     bar = tqdm(
         total=round(scenario.duration, 3),
+        # The first tick loads the controller's numba kernels from their disk cache, or
+        # compiles them (about a minute) after an install or a change of their code.
+        desc="first tick: loading (or compiling) the kernels",
         unit="sim s",
         bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]",
         disable=None if not args.quiet else True,
@@ -56,6 +59,8 @@ def _run(args: argparse.Namespace) -> int:
     )
 
     def progress(t: float) -> None:
+        if bar.n == 0:
+            bar.set_description_str(scenario.name, refresh=False)
         bar.update(min(t, bar.total) - bar.n)
 
     result, metrics, outputs = run_scenario(

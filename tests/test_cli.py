@@ -1,7 +1,9 @@
-"""The ``coex-sim`` command line: help and the wearers listing."""
+"""The ``coex-sim`` command line: help, the wearers listing and the run's progress bar."""
 
 from __future__ import annotations
 
+import io
+import sys
 from pathlib import Path
 
 import mujoco
@@ -33,3 +35,37 @@ def test_help_documents_every_subcommand(capsys: pytest.CaptureFixture[str]) -> 
     out = capsys.readouterr().out
     for word in ("run", "wearers", "validate", "Exit status"):
         assert word in out
+
+
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal, so the progress bar draws."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_run_bar_names_the_kernels_until_the_first_tick(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The bar says the first tick loads or compiles the kernels (a minute on a fresh
+    install), then names the scenario once the simulation has started."""
+    err = _Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    log = tmp_path / "walk.rrd"
+    assert (
+        main(
+            [
+                "run",
+                str(Path(__file__).resolve().parents[1] / "scenarios" / "walk.toml"),
+                "--duration",
+                "0.2",
+                "--no-rrd",
+                "--log",
+                str(log),
+            ]
+        )
+        == 0
+    )
+    frames = [f for f in err.getvalue().split("\r") if "%|" in f]
+    assert frames[0].startswith("first tick: loading (or compiling) the kernels:   0%|")
+    assert frames[-1].startswith("walk: 100%|")
