@@ -81,9 +81,10 @@ _TIGHT = {
 # level's round-off lets the iterations reach, 1e-6, within 5000 (on 3667 hierarchies
 # captured from the walks, the retries that succeeded took up to 4246 iterations). Then the
 # looser primal tolerances for a false infeasibility (see _qp), within 1000 iterations
-# again: on those hierarchies they succeeded within 175, and the 5000 they had only made
-# the attempts that stop at the limit five times as long (the slowest tick's DAQP time
-# 80 -> 58 ms, the same solutions).
+# again: on those hierarchies they succeeded within 175 (in the paper's walks, rarely
+# later: one at 1249, which the outer proximal loop now solves instead), and the 5000
+# they had mostly made the attempts that stop at the limit five times as long (the
+# slowest captured tick's DAQP time 80 -> 58 ms).
 _DAQP_SETTINGS = (
     {"primal_tol": 1e-9, "eta_prox": 1e-13, "iter_limit": 1000},
     {"primal_tol": 1e-9, "eta_prox": 1e-12, "iter_limit": 5000},
