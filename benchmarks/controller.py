@@ -173,6 +173,7 @@ def main() -> None:
     for solver in solvers:
         try:
             run = scenario.replace(controller=replace(scenario.controller, solver=solver))
+            measure(run, 0.01)  # loads the kernels, or compiles them: not in the timings
             r, states = measure(run, args.duration)
         except (ScenarioError, ValueError) as err:
             print(f"{solver:13s} not usable here: {err}")
