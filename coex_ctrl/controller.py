@@ -24,12 +24,13 @@ raises :class:`SafeStopError` with the offending entries named, which ends a run
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from coex_ctrl import kinematics
 from coex_ctrl.contacts import FlatFootContact
+from coex_ctrl.gains import Gains, check_solver
 from coex_ctrl.interface import Command, State
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.kinematics import Kinematics
@@ -75,27 +76,17 @@ class SafeFallback:
 
 @dataclass(frozen=True)
 class BalanceConfig:
-    """Gains (1/s², 1/s) and options of the balance controller.
+    """Gains and options of the balance controller.
 
     Attributes:
-        kp_com, kd_com: CoM task.
-        kp_torso, kd_torso: torso orientation task.
-        kp_posture, kd_posture: joint posture task.
-        torso_damping: damping λ of the torso level (normalised rows, rad/s²): its roll
-            row meets the roll mode that two flat soles block at second order, where an
-            undamped least squares asks for large pitch motions for a tiny roll.
+        gains: the stack's shared gains (:class:`coex_ctrl.gains.Gains`).
         mu: friction coefficient used by the contacts.
-        solver: HQP back-end (:data:`coex_ctrl.hqp.SOLVERS`).
+        solver: HQP back-end; a cascade (:data:`coex_ctrl.gains.DAMPED_SOLVERS`), since the
+            torso level is damped.
         dt: control period, s (contact ramps advance by it).
     """
 
-    kp_com: float = 100.0
-    kd_com: float = 20.0
-    kp_torso: float = 100.0
-    kd_torso: float = 20.0
-    kp_posture: float = 25.0
-    kd_posture: float = 10.0
-    torso_damping: float = 0.05
+    gains: Gains = field(default_factory=Gains)
     mu: float = 0.7
     solver: str = "cascade:daqp"
     dt: float = 0.001
@@ -128,31 +119,27 @@ class BalanceController:
     ) -> None:
         self.model = model
         self.config = cfg = config or BalanceConfig()
-        if cfg.solver == "daqp" and cfg.torso_damping > 0:
-            raise ValueError(
-                "BalanceConfig: the torso level is damped (torso_damping = "
-                f"{cfg.torso_damping}); DAQP's native hierarchy has no damping: use a "
-                "cascade back-end (cascade:daqp, cascade:osqp, cascade:proxqp)"
-            )
+        check_solver(cfg.solver, cfg.gains, "BalanceConfig")
+        gains = cfg.gains
         self.contacts = {f: FlatFootContact(f, mu=cfg.mu) for f in FEET}
         self.wbc = WholeBodyQP(model, self.contacts, frames=("torso",), solver=cfg.solver)
         # With both soles flat the pelvis cannot translate sideways or yaw, and rolls only
         # at first order (docs/PROTOCOL.md): the CoM task keeps x and z, the torso task
         # roll and pitch. Asking for the lateral CoM would drive the blocked roll mode.
-        self.com = ComTask(kp=cfg.kp_com, kd=cfg.kd_com, mask=(True, False, True))
+        self.com = ComTask(kp=gains.kp_com, kd=gains.kd_com, axes=("x", "z"))
         self.torso = FramePoseTask(
             "torso",
-            kp_orientation=cfg.kp_torso,
-            kd_orientation=cfg.kd_torso,
-            mask=(False, False, False, True, True, False),
+            kp_orientation=gains.kp_torso,
+            kd_orientation=gains.kd_torso,
+            axes=("roll", "pitch"),
         )
         self.posture = PostureTask(
-            np.asarray(q_posture, dtype=float), cfg.kp_posture, cfg.kd_posture
+            np.asarray(q_posture, dtype=float), gains.kp_posture, gains.kd_posture
         )
         self.forces = ForceRegularizationTask()
         self.levels = [
             TaskLevel("com", [self.com]),
-            TaskLevel("torso", [self.torso], damping=cfg.torso_damping),
+            TaskLevel("torso", [self.torso], damping=gains.torso_damping),
             TaskLevel("posture", [self.posture]),
             TaskLevel("forces", [self.forces]),
         ]

@@ -14,6 +14,8 @@ of error and per m/s or rad/s of velocity error): a critically damped task has
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,12 +26,16 @@ from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import rotation_log
 
 __all__ = [
+    "ANGULAR_AXES",
+    "COM_AXES",
+    "POSE_AXES",
     "ComTask",
     "ForceRegularizationTask",
     "FramePoseTask",
     "MomentumRateTask",
     "PostureTask",
     "TaskContext",
+    "axis_mask",
 ]
 
 
@@ -60,24 +66,44 @@ class TaskContext:
         return rows, rhs
 
 
-def _mask(mask: tuple[bool, ...] | None, size: int) -> np.ndarray:
-    m = np.ones(size, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-    if m.shape != (size,):
-        raise ValueError(f"mask must have {size} entries; got {m.shape}")
-    return m
+POSE_AXES = ("x", "y", "z", "roll", "pitch", "yaw")  # rows of a pose or momentum task
+COM_AXES = ("x", "y", "z")
+ANGULAR_AXES = ("roll", "pitch", "yaw")  # about the world x, y, z axes
+
+
+def axis_mask(axes: Sequence[str] | None, names: tuple[str, ...]) -> np.ndarray:
+    """The rows of ``names`` that ``axes`` keeps (all when ``axes`` is None), as booleans in
+    the order of ``names`` whatever the order of ``axes``. The result is shared: do not
+    modify it.
+
+    Raises:
+        ValueError: an axis not in ``names``, naming it and the valid ones.
+    """
+    return _axis_mask(None if axes is None else tuple(axes), names)
+
+
+@functools.cache
+def _axis_mask(axes: tuple[str, ...] | None, names: tuple[str, ...]) -> np.ndarray:
+    if axes is None:
+        return np.ones(len(names), dtype=bool)
+    unknown = [a for a in axes if a not in names]
+    if unknown:
+        raise ValueError(f"unknown task axis {unknown[0]!r}; expected some of {list(names)}")
+    return np.array([name in axes for name in names])
 
 
 @dataclass
 class FramePoseTask:
-    """Pose of a frame: position and orientation, world-aligned, with per-axis masks.
+    """Pose of a frame: position and orientation, world-aligned, on the axes it names.
 
     Attributes:
         frame: frame name.
         kp_position (1/s²), kd_position (1/s): gains on the position error (m).
         kp_orientation (1/s²), kd_orientation (1/s): gains on the orientation error, the
             rotation vector of ``R_ref Rᵀ`` (rad, world axes).
-        mask: 6 booleans selecting rows of ``[x, y, z, roll, pitch, yaw]`` (world axes);
-            4 joints per leg cannot do all 6, so a task may keep only what matters.
+        axes: the rows kept, named from :data:`POSE_AXES` (positions along, rotations
+            about the world x, y, z axes), or None for all six: 4 joints per leg cannot
+            do all 6, so a task keeps only what matters.
         position, rotation: reference pose (m; rotation world <- frame).
         velocity, acceleration: reference twist and its rate ``[linear; angular]``.
     """
@@ -87,7 +113,7 @@ class FramePoseTask:
     kd_position: float = 20.0
     kp_orientation: float = 100.0
     kd_orientation: float = 20.0
-    mask: tuple[bool, ...] | None = None
+    axes: tuple[str, ...] | None = None
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -113,7 +139,7 @@ class FramePoseTask:
             np.asarray(self.velocity, float),
             np.asarray(self.acceleration, float),
             gains,
-            _mask(self.mask, 6),
+            axis_mask(self.axes, POSE_AXES),
             ctx.n_forces,
         )
 
@@ -159,17 +185,17 @@ def _pose_rows(
 
 @dataclass
 class ComTask:
-    """Centre of mass position (world), with a per-axis mask.
+    """Centre of mass position (world), on the axes it names.
 
     Attributes:
         kp (1/s²), kd (1/s): gains on the CoM error (m) and its velocity error (m/s).
-        mask: 3 booleans selecting x, y, z.
+        axes: the rows kept, named from :data:`COM_AXES`, or None for all three.
         position, velocity, acceleration: the CoM reference (m, m/s, m/s²).
     """
 
     kp: float = 100.0
     kd: float = 20.0
-    mask: tuple[bool, ...] | None = None
+    axes: tuple[str, ...] | None = None
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -184,7 +210,7 @@ class ComTask:
             + self.kp * self.error(kin)
             + self.kd * (self.velocity - kin.J_com @ ctx.v)
         )
-        m = _mask(self.mask, 3)
+        m = axis_mask(self.axes, COM_AXES)
         return ctx.motion_rows(kin.J_com[m], (a_des - kin.Jdot_v_com)[m])
 
 
@@ -239,15 +265,16 @@ class MomentumRateTask:
     Attributes:
         rate: (6,) desired ``[ṗ; L̇_G]``: linear momentum rate (N) and angular momentum
             rate about the CoM (N m), world axes.
-        mask: 6 booleans selecting rows.
+        axes: the rows kept, named from :data:`POSE_AXES` (the linear momentum along x,
+            y, z; the angular momentum about x, y, z as roll, pitch, yaw), or None for all.
     """
 
     rate: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    mask: tuple[bool, ...] | None = None
+    axes: tuple[str, ...] | None = None
 
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
         if ctx.centroidal is None:
             raise ValueError("MomentumRateTask needs the centroidal map in the TaskContext")
         A_G, Adot_v = ctx.centroidal
-        m = _mask(self.mask, 6)
+        m = axis_mask(self.axes, POSE_AXES)
         return ctx.motion_rows(A_G[m], (self.rate - Adot_v)[m])

@@ -8,11 +8,12 @@ choice of the scenario, never an accident of sharing objects with the simulator.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from coex_ctrl.controller import BalanceConfig, BalanceController
 from coex_ctrl.feedback import FEEDBACKS
+from coex_ctrl.gains import Gains
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
@@ -27,6 +28,9 @@ from sim.subjects import Wearer, coupled_spec, nominal_wearer, study_wearer
 from sim.world import World, WorldConfig, build_world, standing_pose
 
 __all__ = ["Outputs", "build_controller", "resolve_wearer", "run_scenario", "simulate_scenario"]
+
+# The [gait] keys that are footstep-plan parameters; the others are WalkingConfig fields.
+GAIT_PLAN_FIELDS = frozenset(f.name for f in fields(GaitParameters))
 
 
 @dataclass(frozen=True)
@@ -60,50 +64,30 @@ def controller_model(scenario: Scenario, simulated: Wearer) -> RobotModel:
 
 
 def gait_parameters(scenario: Scenario) -> GaitParameters:
-    """The walking gait of the scenario's ``[gait]`` section."""
-    g = scenario.gait
-    return GaitParameters(
-        step_length=g.step_length,
-        step_period=g.step_period,
-        double_support_ratio=g.double_support_ratio,
-        n_steps=g.n_steps,
-        t_start=g.t_start,
-        first_swing=g.first_swing,
-    )
+    """The footstep-plan parameters of the scenario's ``[gait]`` section."""
+    gait = asdict(scenario.gait)
+    return GaitParameters(**{k: gait[k] for k in GAIT_PLAN_FIELDS if k in gait})
 
 
 def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
-    """The controller named by the scenario, built on ``model``."""
+    """The controller named by the scenario, built on ``model``; every scenario key of
+    ``[controller]``, ``[gains]`` and ``[gait]`` goes to the config field of its name."""
     c = scenario.controller
     q_ref = standing_pose(model, scenario.stance.knee)[7:]
     if c.name == "pd":
         return JointPDController(model, q_ref, kp=c.kp, kd=c.kd)
-    stack = {  # what the balance and walking controllers share
-        "kp_com": c.kp_com,
-        "kd_com": c.kd_com,
-        "kp_torso": c.kp_torso,
-        "kd_torso": c.kd_torso,
-        "kp_posture": c.kp_posture,
-        "kd_posture": c.kd_posture,
+    common = {
+        "gains": Gains(**asdict(scenario.gains)),
         "mu": c.mu,
         "solver": c.solver,
         "dt": 1.0 / scenario.control.rate_hz,
     }
     if c.name == "balance":
-        return BalanceController(model, q_ref, BalanceConfig(**stack))
+        return BalanceController(model, q_ref, BalanceConfig(**common))
     if c.name in FEEDBACKS:
-        g = scenario.gait
+        walking = {k: v for k, v in asdict(scenario.gait).items() if k not in GAIT_PLAN_FIELDS}
         config = WalkingConfig(
-            gait=gait_parameters(scenario),
-            feedback=c.name,
-            clearance=g.clearance,
-            swing_horizontal_end=g.horizontal_end,
-            swing_ramp=g.swing_ramp or None,
-            swing_aim=g.aim_touchdown,
-            touchdown_depth=g.touchdown_depth,
-            com_dip=g.com_dip,
-            step_adjustment_limit=g.step_adjustment,
-            **stack,
+            gait=gait_parameters(scenario), feedback=c.name, **walking, **common
         )
         return WalkingController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")

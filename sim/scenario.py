@@ -3,7 +3,8 @@
 A scenario says who walks (the wearer), with which controller, for how long, with which
 pushes, sensors and logs. Every key is checked on load: an unknown key, a wrong type or an
 out-of-range value raises :class:`ScenarioError` whose message names the file, the key and
-what was expected. Nothing is run or written before the whole file is valid.
+what was expected; a key of an earlier version names its new key (:data:`RENAMED`) or
+says why it went (:data:`REMOVED`). Nothing is run or written before the whole file is valid.
 
 The schema is the dataclasses below; each field's metadata gives its unit and range.
 Example (``scenarios/stand.toml``)::
@@ -15,6 +16,9 @@ Example (``scenarios/stand.toml``)::
     [controller]
     name = "pd"
     model_wearer = "nominal" # the controller's own model: "simulated", "nominal" or an id
+
+    [gains]                  # balance and walking: the stack's gains (coex_ctrl.gains)
+    kp_com = 100.0           # 1/s^2
 
     [log]
     rrd = true
@@ -32,6 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from coex_ctrl.gains import DAMPED_SOLVERS, Gains
+from coex_ctrl.gait import GaitParameters
+from coex_ctrl.walking import WalkingConfig
 from sim.disturbances import PAPER_PUSHES, Push
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
@@ -49,6 +56,11 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
     return field(default=default, metadata=meta)
 
 
+_GAINS = Gains()
+_WALKING = WalkingConfig()
+_GAIT = GaitParameters()
+
+
 @dataclass(frozen=True)
 class ControllerSection:
     name: str = _f(
@@ -62,60 +74,73 @@ class ControllerSection:
     kp: float = _f(3000.0, "pd: joint stiffness, N m/rad", 0.0, 1e5)
     kd: float = _f(100.0, "pd: joint damping, N m s/rad", 0.0, 1e4)
     solver: str = _f(
-        "cascade:daqp",
-        "balance, walking: HQP back-end",
-        choices=("cascade:daqp", "cascade:osqp", "cascade:proxqp"),
+        _WALKING.solver, "balance, walking: HQP back-end", choices=DAMPED_SOLVERS
     )
-    kp_com: float = _f(100.0, "balance, walking: CoM stiffness, 1/s^2", 0.0, 1e4)
-    kd_com: float = _f(20.0, "balance, walking: CoM damping, 1/s", 0.0, 1e3)
-    kp_torso: float = _f(100.0, "balance, walking: torso orientation stiffness, 1/s^2", 0.0, 1e4)
-    kd_torso: float = _f(20.0, "balance, walking: torso orientation damping, 1/s", 0.0, 1e3)
-    kp_posture: float = _f(25.0, "balance, walking: joint posture stiffness, 1/s^2", 0.0, 1e4)
-    kd_posture: float = _f(10.0, "balance, walking: joint posture damping, 1/s", 0.0, 1e3)
-    mu: float = _f(0.7, "balance, walking: friction coefficient the controller assumes", 0.05, 3.0)
+    mu: float = _f(
+        _WALKING.mu, "balance, walking: friction coefficient the controller assumes", 0.05, 3.0
+    )
+
+
+@dataclass(frozen=True)
+class GainsSection:
+    """The stack's shared gains, :class:`coex_ctrl.gains.Gains` field by field."""
+
+    kp_com: float = _f(_GAINS.kp_com, "CoM stiffness, 1/s^2", 0.0, 1e4)
+    kd_com: float = _f(_GAINS.kd_com, "CoM damping, 1/s", 0.0, 1e3)
+    kp_torso: float = _f(_GAINS.kp_torso, "torso orientation stiffness, 1/s^2", 0.0, 1e4)
+    kd_torso: float = _f(_GAINS.kd_torso, "torso orientation damping, 1/s", 0.0, 1e3)
+    kp_posture: float = _f(_GAINS.kp_posture, "joint posture stiffness, 1/s^2", 0.0, 1e4)
+    kd_posture: float = _f(_GAINS.kd_posture, "joint posture damping, 1/s", 0.0, 1e3)
+    torso_damping: float = _f(
+        _GAINS.torso_damping, "damping of the torso-roll level, rad/s^2", 0.0, 10.0
+    )
 
 
 @dataclass(frozen=True)
 class GaitSection:
-    step_length: float = _f(0.193, "walking: forward distance between footprints, m", 0.0, 0.6)
-    step_period: float = _f(0.6, "walking: double support + swing, s", 0.2, 5.0)
+    """The walk: :class:`coex_ctrl.gait.GaitParameters` and the gait fields of
+    :class:`coex_ctrl.walking.WalkingConfig`, by the same names."""
+
+    step_length: float = _f(_GAIT.step_length, "forward distance between footprints, m", 0.0, 0.6)
+    step_period: float = _f(_GAIT.step_period, "double support + swing, s", 0.2, 5.0)
     double_support_ratio: float = _f(
-        0.45, "walking: fraction of the step period in double support", 0.05, 0.95
+        _GAIT.double_support_ratio, "fraction of the step period in double support", 0.05, 0.95
     )
-    n_steps: int = _f(10, "walking: number of steps", 1, 1000)
-    t_start: float = _f(2.75, "walking: quiet double stance before the first step, s", 0.0, 100.0)
-    first_swing: str = _f("left", "walking: the foot that swings first", choices=("left", "right"))
-    clearance: float = _f(0.025, "walking: swing-foot height at mid-swing, m", 0.0, 0.2)
-    horizontal_end: float = _f(
-        1.0,
-        "walking: fraction of the swing by which the foot's horizontal travel is done",
-        0.5,
-        1.0,
-    )
-    swing_ramp: float = _f(
-        0.0,
-        "walking: ramp fraction of the swing's trapezoidal horizontal acceleration (0: quintic)",
-        0.0,
-        0.25,
-    )
-    aim_touchdown: bool = _f(
-        True,
-        "walking: stretch the swing's horizontal travel to be over the footprint where the"
-        " swing path meets the ground",
-    )
+    n_steps: int = _f(_GAIT.n_steps, "number of steps", 1, 1000)
+    t_start: float = _f(_GAIT.t_start, "quiet double stance before the first step, s", 0.0, 100.0)
+    first_swing: str = _f("left", "the foot that swings first", choices=("left", "right"))
+    clearance: float = _f(_WALKING.clearance, "swing-foot height at mid-swing, m", 0.0, 0.2)
     touchdown_depth: float = _f(
-        0.005,
-        "walking: how far below the ground the swing path ends, so that the sole lands by"
-        " the planned time, m",
+        _WALKING.touchdown_depth,
+        "how far below the ground the swing path ends, so that the sole lands by the"
+        " planned time, m",
         0.0,
         0.05,
     )
     com_dip: float = _f(
-        0.0, "walking: how far the CoM height comes down in each double support, m", 0.0, 0.1
+        _WALKING.com_dip, "how far the CoM height comes down in each double support, m", 0.0, 0.1
     )
-    step_adjustment: float = _f(
-        0.0, "walking: largest DCM step adjustment of a footprint along x, m (0: off)", 0.0, 0.3
+    step_adjustment_limit: float = _f(
+        _WALKING.step_adjustment_limit,
+        "largest DCM step adjustment of a footprint along x, m (0: off)",
+        0.0,
+        0.3,
     )
+
+
+# Keys of earlier versions: the new key, or why the key went.
+RENAMED = {
+    **{f"controller.{k}": f"gains.{k}" for k in (
+        "kp_com", "kd_com", "kp_torso", "kd_torso", "kp_posture", "kd_posture"
+    )},  # fmt: skip
+    "gait.step_adjustment": "gait.step_adjustment_limit",
+}
+REMOVED = {
+    "gait.horizontal_end": "the swing's horizontal travel always takes the whole swing",
+    "gait.swing_ramp": "the swing's horizontal path is always the quintic",
+    "gait.aim_touchdown": "the swing is always aimed at its footprint",
+}
+REMOVED_NOTE = "docs/experiments/004-swing-path.md"
 
 
 @dataclass(frozen=True)
@@ -189,6 +214,7 @@ class Scenario:
     fall_height: float = _f(0.5, "a fall when the pelvis drops below, m", 0.0, 2.0)
     push_schedule: str = _f("none", "ready-made pushes", choices=("none", "paper"))
     controller: ControllerSection = field(default_factory=ControllerSection)
+    gains: GainsSection = field(default_factory=GainsSection)
     gait: GaitSection = field(default_factory=GaitSection)
     world: WorldSection = field(default_factory=WorldSection)
     control: ControlSection = field(default_factory=ControlSection)
@@ -271,6 +297,10 @@ def _build(cls: type, data: dict, where: str) -> Any:
     unknown = sorted(set(data) - set(fields))
     if unknown:
         key = unknown[0] if cls is Scenario else f"{where}.{unknown[0]}"
+        if key in RENAMED:
+            raise ScenarioError(f"{key} is now {RENAMED[key]}: rename the key")
+        if key in REMOVED:
+            raise ScenarioError(f"{key} was removed: {REMOVED[key]} ({REMOVED_NOTE})")
         raise ScenarioError(f"unknown key {key!r}; expected one of {sorted(fields)}")
     hints = typing.get_type_hints(cls)
     values = {}

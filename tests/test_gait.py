@@ -15,7 +15,6 @@ from coex_ctrl.gait import (
     plan_footsteps,
     shift_steps,
     swing_trajectory,
-    trapezoidal_acceleration,
     zmp_reference,
 )
 
@@ -193,75 +192,7 @@ def test_swing_trajectory():
     assert step_up(0.5)[0][2] == pytest.approx(0.05)
 
 
-def test_swing_travels_first_and_descends_onto_the_footprint():
-    """horizontal_end 0.8: the horizontal travel is done, at rest, by 80 % of the swing;
-    the height is the same path as with the whole swing; derivatives match finite
-    differences on both sides of the switch; the peak horizontal acceleration is
-    1 / 0.8² times the whole swing's."""
-    p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
-    early = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025, horizontal_end=0.8)
-    whole = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025)
-    t_end = 1.0 + 0.8 * 0.33
-    for t in np.linspace(t_end, 1.33, 9):
-        pos, vel, acc = early(t)
-        assert np.allclose(pos[:2], p1[:2]) and np.allclose(vel[:2], 0.0, atol=1e-9)
-        assert np.allclose(acc[:2], 0.0, atol=1e-9)
-    times = np.linspace(1.001, 1.329, 83)
-    for t in times:
-        assert early(t)[0][2] == pytest.approx(whole(t)[0][2])
-    h = 1e-6
-    for t in (*np.linspace(1.01, 1.32, 7), t_end - 1e-3, t_end + 1e-3):
-        pos, vel, acc = early(t)
-        assert np.allclose((early(t + h)[0] - early(t - h)[0]) / (2 * h), vel, atol=1e-5)
-        assert np.allclose((early(t + h)[1] - early(t - h)[1]) / (2 * h), acc, atol=1e-3)
-    peak = [max(abs(f(t)[2][0]) for t in times) for f in (early, whole)]
-    assert peak[0] / peak[1] == pytest.approx(1 / 0.8**2, rel=0.02)
-
-
-@pytest.mark.parametrize("ramp", [0.05, 0.1, 0.25])
-def test_trapezoidal_acceleration_profile(ramp):
-    """Rest to rest from 0 to 1; the acceleration is piecewise linear with the peak
-    4 / (1 - 2 r), held between the ramps; velocity and acceleration are continuous and
-    match finite differences; below the quintic's peak of 5.77 for r < 0.15."""
-    profile = trapezoidal_acceleration(ramp)
-    assert profile(0.0) == (0.0, 0.0, 0.0) and profile(1.0) == (1.0, 0.0, 0.0)
-    assert profile(1.0 - 1e-12)[0] == pytest.approx(1.0, abs=1e-9)
-    assert profile(0.5)[0] == pytest.approx(0.5) and profile(0.5)[2] == pytest.approx(0.0, abs=1e-9)
-    s = np.linspace(0.0, 1.0, 4001)
-    g, dg, ddg = np.array([profile(x) for x in s]).T
-    peak = 4.0 / (1.0 - 2.0 * ramp)
-    assert np.abs(ddg).max() == pytest.approx(peak)
-    assert np.allclose(ddg[(s >= ramp) & (s <= 0.5 - ramp)], peak)
-    assert np.all(np.diff(g) >= 0.0) and dg.max() == pytest.approx(2.0)  # v = A (1/2 - r)
-    assert np.abs(np.diff(ddg)).max() <= 4.0 / (ramp * (1 - 2 * ramp)) * (s[1] - s[0]) + 1e-9
-    h = 1e-6
-    for x in np.linspace(0.01, 0.99, 23):
-        plus, minus, here = profile(x + h), profile(x - h), profile(x)
-        assert (plus[0] - minus[0]) / (2 * h) == pytest.approx(here[1], abs=1e-6)
-        assert (plus[1] - minus[1]) / (2 * h) == pytest.approx(here[2], abs=1e-5)
-    quintic_peak = max(abs(minimum_jerk(x)[2]) for x in s)
-    assert quintic_peak == pytest.approx(10.0 / np.sqrt(3.0), rel=1e-4)
-    assert (peak < quintic_peak) == (ramp < 0.15)
-
-
-def test_swing_with_trapezoidal_acceleration():
-    """The swing's horizontal path follows the profile (its peak acceleration 4 / (1 - 2 r)
-    d / T²), the height path is the quintic's, the ends are at rest."""
-    p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
-    swing = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025, horizontal_ramp=0.05)
-    quintic = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.025)
-    times = np.linspace(1.0, 1.33, 661)
-    acc = np.array([swing(t)[2] for t in times])
-    assert np.abs(acc[:, 0]).max() == pytest.approx(4.0 / 0.9 * 0.386 / 0.33**2)
-    for t in times:
-        assert swing(t)[0][2] == pytest.approx(quintic(t)[0][2])
-    assert np.allclose(swing(1.33)[0], p1) and not swing(1.33)[1].any()
-    with pytest.raises(ValueError, match=r"horizontal_ramp must be in \(0, 0.25\], got 0.3"):
-        swing_trajectory(p0, p1, 1.0, 1.33, horizontal_ramp=0.3)
-
-
-@pytest.mark.parametrize("ramp", [None, 0.05])
-def test_swing_aimed_at_the_ground_is_over_its_footprint_when_it_gets_there(ramp):
+def test_swing_aimed_at_the_ground_is_over_its_footprint_when_it_gets_there():
     """With the ground 5 mm above the path's end, the unaimed foot comes down through the
     ground short of its footprint (the quintic's 4 %, 15.6 mm of 0.386 m); aimed, it is
     over the footprint there (to 1e-9 m), with the same height path, the travel stretched
@@ -269,7 +200,7 @@ def test_swing_aimed_at_the_ground_is_over_its_footprint_when_it_gets_there(ramp
     derivatives still match finite differences. A path that never comes down through the
     ground (its end above it) is not stretched."""
     p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
-    kwargs = {"clearance": 0.025, "horizontal_ramp": ramp}
+    kwargs = {"clearance": 0.025}
     aimed = swing_trajectory(p0, p1, 1.0, 1.33, ground=0.0, **kwargs)
     plain = swing_trajectory(p0, p1, 1.0, 1.33, **kwargs)
     times = np.linspace(1.001, 1.329, 329)
@@ -279,8 +210,7 @@ def test_swing_aimed_at_the_ground_is_over_its_footprint_when_it_gets_there(ramp
     t_ground = brentq(lambda t: aimed(t)[0][2], times[k], times[k + 1], xtol=1e-14)
     assert aimed(t_ground)[0][:2] == pytest.approx(p1[:2], abs=1e-9)
     short = p1[0] - plain(t_ground)[0][0]
-    if ramp is None:
-        assert short == pytest.approx(0.0156, abs=5e-4)
+    assert short == pytest.approx(0.0156, abs=5e-4)
     stretch = (aimed(1.33)[0][0] - p0[0]) / (p1[0] - p0[0])
     assert stretch == pytest.approx(p1[0] / (p1[0] - short), rel=1e-9)
     assert aimed(1.33)[0][1:] == pytest.approx(p1[1:]) and not aimed(1.33)[1].any()
@@ -328,8 +258,6 @@ def test_other_validation_errors():
         swing_trajectory(np.zeros(3), np.ones(3), 1.0, 1.0)
     with pytest.raises(ValueError, match="clearance"):
         swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, clearance=-0.01)
-    with pytest.raises(ValueError, match=r"horizontal_end must be in \(0, 1\], got 0.0"):
-        swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, horizontal_end=0.0)
     with pytest.raises(ValueError, match="p1"):
         swing_trajectory(np.zeros(3), np.ones(2), 0.0, 1.0)
     with pytest.raises(ValueError, match=r"dip must be a finite height >= 0 m, got -0.01"):

@@ -99,5 +99,5 @@ def com_task(
     task.position = s.com_ref + np.array([*offset, 0.0])
     task.velocity = s.com_velocity_ref + np.array([*rate, 0.0])
     task.acceleration = s.com_acceleration_ref + np.array([*accel, 0.0])
-    task.mask = (True, s.lateral, True)
+    task.axes = ("x", "y", "z") if s.lateral else ("x", "z")
     return TaskLevel("com", [task])

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coex_ctrl.feedback.base import CentroidalCommand, FeedbackSignals
-from coex_ctrl.tasks import MomentumRateTask, TaskContext
+from coex_ctrl.tasks import ANGULAR_AXES, MomentumRateTask, TaskContext, axis_mask
 from coex_ctrl.wbc import TaskLevel
 
 __all__ = ["AngularMomentumDamping", "MomentumFeedback"]
@@ -36,22 +36,23 @@ __all__ = ["AngularMomentumDamping", "MomentumFeedback"]
 
 @dataclass
 class AngularMomentumDamping:
-    """``L̇_G = -K_L L_G`` on the angular rows selected by ``mask`` (roll, pitch, yaw).
+    """``L̇_G = -K_L L_G`` on the angular momentum's components it names.
 
     Attributes:
         k: damping K_L, 1/s.
-        mask: 3 booleans over the world x, y, z components of L_G.
+        axes: components of L_G kept, named from
+            :data:`coex_ctrl.tasks.ANGULAR_AXES` (about the world x, y, z axes).
     """
 
     k: float = 10.0
-    mask: tuple[bool, bool, bool] = (True, True, False)
+    axes: tuple[str, ...] = ("roll", "pitch")
 
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
         if ctx.centroidal is None:
             raise ValueError("AngularMomentumDamping needs the centroidal map in the TaskContext")
         A_G, Adot_v = ctx.centroidal
         L = A_G[3:] @ ctx.v
-        m = np.asarray(self.mask, dtype=bool)
+        m = axis_mask(self.axes, ANGULAR_AXES)
         return ctx.motion_rows(A_G[3:][m], (-self.k * L - Adot_v[3:])[m])
 
 
@@ -80,7 +81,7 @@ class MomentumFeedback:
             + self.kd * (s.com_velocity_ref - s.com_velocity)
         )
         self.linear.rate = np.concatenate((self.mass * accel, np.zeros(3)))
-        self.linear.mask = (True, s.lateral, True, False, False, False)
+        self.linear.axes = ("x", "y", "z") if s.lateral else ("x", "z")
         return CentroidalCommand(
             [TaskLevel("momentum", [self.linear])],
             s.com_ref.copy(),

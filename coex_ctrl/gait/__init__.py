@@ -17,7 +17,7 @@ from coex_ctrl.gait.footsteps import (
 )
 from coex_ctrl.gait.height import com_height
 from coex_ctrl.gait.preview import PreviewController
-from coex_ctrl.gait.swing import minimum_jerk, swing_trajectory, trapezoidal_acceleration
+from coex_ctrl.gait.swing import minimum_jerk, swing_trajectory
 from coex_ctrl.gait.zmp import zmp_reference
 
 __all__ = [
@@ -31,6 +31,5 @@ __all__ = [
     "plan_footsteps",
     "shift_steps",
     "swing_trajectory",
-    "trapezoidal_acceleration",
     "zmp_reference",
 ]

@@ -1,0 +1,280 @@
+"""The walking controller: a footstep plan walked on the task-priority stack.
+
+Every tick: the kinematics of the stack's frames (Table I); the phase machine
+(:mod:`coex_ctrl.walking.phases`) switches contacts and swing in plan time; the references
+(:mod:`coex_ctrl.walking.references`) step the preview servo; the feedback law
+(:mod:`coex_ctrl.feedback`: ZIF, BAC or CMC) turns them and the measured ZMP, CoM and
+momentum into the CoM level; the stack (:mod:`coex_ctrl.walking.stack`) orders the levels
+and :class:`coex_ctrl.wbc.WholeBodyQP` solves them for the torques.
+
+Frames: world (z up, x forward); the plan walks along +x from the initial feet, its step
+width the measured distance between the initial sole lines.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from coex_ctrl import kinematics
+from coex_ctrl.contacts import FlatFootContact
+from coex_ctrl.controller import SafeFallback, check_state
+from coex_ctrl.feedback import Feedback, FeedbackSignals, make_feedback
+from coex_ctrl.gains import Gains, check_solver
+from coex_ctrl.gait import FootstepPlan, GaitParameters, plan_footsteps
+from coex_ctrl.interface import Command, State
+from coex_ctrl.model import RobotModel
+from coex_ctrl.wbc import WholeBodyQP
+
+from .phases import PHASES, SOLE, PhaseMachine
+from .references import GaitReferences
+from .stack import Support, WalkingTasks, walking_levels
+
+__all__ = ["WalkingConfig", "WalkingController"]
+
+
+@dataclass(frozen=True)
+class WalkingConfig:
+    """Gait, gains and options of the walking controller.
+
+    Attributes:
+        gait: footstep plan parameters (the step width is replaced by the measured
+            distance between the initial sole lines).
+        feedback: "zif", "bac" or "cmc" (:mod:`coex_ctrl.feedback`).
+        gains: the stack's shared gains (:class:`coex_ctrl.gains.Gains`).
+        clearance: swing-foot height at mid-swing, m
+            (docs/experiments/004-swing-path.md).
+        com_dip: how far the CoM height reference comes down in each double support, m
+            (0: the standing CoM height throughout;
+            docs/experiments/003-bent-knees-com-dip.md).
+        touchdown_depth: the swing path ends this far below the ground, m, so that the
+            sole lands (and its sensor reports contact) by the planned time.
+        step_adjustment_limit: largest move of the footprints along x by one DCM step
+            adjustment, m (0: the plan's footprints;
+            docs/experiments/006-dcm-step-adjustment.md).
+        kp_swing, kd_swing: swing-sole position and orientation task, 1/s², 1/s.
+        ramp_time: contact force ramp at liftoff and touchdown, s.
+        zmp_inset: how far inside the sole centre lines the single-support ZMP reference
+            lies, m (docs/experiments/002-zmp-inset.md).
+        descent_speed: how fast a late swing foot, or a lost stance sole, keeps
+            descending, m/s.
+        touchdown_radius: how close to its footprint (horizontally, m) a swing sole must be
+            for a contact before the planned touchdown to end the swing
+            (docs/experiments/005-touchdown-radius.md).
+        sensor_ticks: consecutive ticks a foot sensor must contradict a stance contact
+            before it is released (or taken back).
+        sole_damping: velocity damping of the stance-sole rows, 1/s
+            (:class:`coex_ctrl.wbc.WholeBodyQP`).
+        max_delay: longest wait for a late touchdown before the contact is forced, s.
+        preview_time: preview horizon of the CoM servo, s.
+        mu: friction coefficient of the contacts.
+        solver: HQP back-end; a cascade (:data:`coex_ctrl.gains.DAMPED_SOLVERS`), since the
+            torso's roll level is damped.
+        dt: control period, s.
+    """
+
+    gait: GaitParameters = field(default_factory=GaitParameters)
+    feedback: str = "zif"
+    gains: Gains = field(default_factory=Gains)
+    clearance: float = 0.025
+    com_dip: float = 0.0
+    touchdown_depth: float = 0.005
+    step_adjustment_limit: float = 0.0
+    kp_swing: float = 400.0
+    kd_swing: float = 40.0
+    ramp_time: float = 0.05
+    zmp_inset: float = 0.040
+    descent_speed: float = 0.2
+    touchdown_radius: float = 0.06
+    sensor_ticks: int = 2
+    sole_damping: float = 20.0
+    max_delay: float = 0.15
+    preview_time: float = 1.6
+    mu: float = 0.7
+    solver: str = "cascade:daqp"
+    dt: float = 0.001
+
+
+class WalkingController:
+    """Walks a footstep plan on the task-priority stack.
+
+    The plan, the references and the tasks are made at the first tick, from the measured
+    soles and CoM.
+
+    Args:
+        model: the controller's model (of the exo and the wearer it assumes).
+        q_posture: (nv - 6,) joint posture, rad.
+        config: gait, gains and options.
+
+    Raises:
+        ValueError: a back-end that cannot solve the damped torso level.
+    """
+
+    def __init__(
+        self, model: RobotModel, q_posture: np.ndarray, config: WalkingConfig | None = None
+    ) -> None:
+        self.model = model
+        self.config = cfg = config or WalkingConfig()
+        check_solver(cfg.solver, cfg.gains, "WalkingConfig")
+        self.q_posture = np.asarray(q_posture, float)
+        self.feedback: Feedback = make_feedback(
+            cfg.feedback, model.total_mass, cfg.gains.kp_com, cfg.gains.kd_com
+        )
+        self.contacts = {
+            f: FlatFootContact(f, mu=cfg.mu, ramp_time=cfg.ramp_time) for f in SOLE.values()
+        }
+        self.wbc = WholeBodyQP(
+            model,
+            self.contacts,
+            frames=("torso",),
+            solver=cfg.solver,
+            with_centroidal=self.feedback.needs_centroidal,
+            sole_damping=cfg.sole_damping,
+            sole_spacing_slack=True,
+        )
+        self.fallback = SafeFallback(model, q_posture)
+        self.phases: PhaseMachine | None = None
+        self.references: GaitReferences | None = None
+        self.tasks: WalkingTasks | None = None
+        self.failures = 0
+        self.skips = 0
+
+    @property
+    def plan(self) -> FootstepPlan | None:
+        """The footstep plan being walked (None before the first tick)."""
+        return None if self.phases is None else self.phases.plan
+
+    def _start(self, kin: kinematics.Kinematics) -> None:
+        """Plan from the initial soles; start the references at the measured CoM."""
+        cfg = self.config
+        left, right = kin.pos["l_sole"], kin.pos["r_sole"]
+        width = float(np.linalg.norm((left - right)[:2]))
+        plan = plan_footsteps(replace(cfg.gait, step_width=width), left[:2], right[:2])
+        self.references = GaitReferences(plan, kin, self.model.gravity, cfg)
+        self.phases = PhaseMachine(plan, self.contacts, self.references.ground, cfg)
+        R = kin.rot["l_sole"]
+        yaw = np.arctan2(R[1, 0], R[0, 0])
+        c, s = np.cos(yaw), np.sin(yaw)
+        heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self.tasks = WalkingTasks(self.q_posture, heading, cfg.gains, cfg.kp_swing, cfg.kd_swing)
+
+    def _adjust_footsteps(self, state: State, kin: kinematics.Kinematics) -> None:
+        """Move the next footprint, and those after it, by the sagittal DCM error of the
+        model's CoM (:meth:`GaitReferences.adjust_footsteps`)."""
+        phases = self.phases
+        xi = kin.com[0] + (kin.J_com[0] @ state.v) / self.references.omega
+        phases.plan = self.references.adjust_footsteps(phases.plan, phases.step_index, xi)
+
+    def _support(self, tau: float) -> Support:
+        """The phase machine's soles and the swing reference at plan time ``tau``."""
+        cfg, phases = self.config, self.phases
+        swinging = phases.swinging_sole()
+        released = {
+            f: c.weight != 0.0
+            for f, c in self.contacts.items()
+            if c.target == 0.0 and f != swinging
+        }
+        swing = None
+        if swinging is not None:
+            pos, vel, acc = phases.swing_path(tau)
+            t_touchdown = phases.plan.steps[phases.step_index].t_touchdown
+            if tau > t_touchdown:  # late: the foot keeps descending
+                pos = pos - np.array([0.0, 0.0, cfg.descent_speed * (tau - t_touchdown)])
+                vel = np.array([0.0, 0.0, -cfg.descent_speed])
+            swing = (pos, vel, acc)
+        return Support(swinging, released, swing)
+
+    def _force_reference(self, share: float | None) -> np.ndarray | None:
+        """Corner-force reference (N, world) splitting the weight ``share`` : 1 - share
+        between the left and right soles in contact, or None for an even share."""
+        active = [f for f, c in self.contacts.items() if c.weight > 0.0]
+        if share is None or len(active) < 2:
+            self.tasks.forces.n_corners = 4 * len(active)
+            return None
+        weight = self.model.total_mass * -self.model.gravity[2]
+        split = {"l_sole": share, "r_sole": 1.0 - share}
+        return np.concatenate([np.tile([0.0, 0.0, weight * split[f] / 4], 4) for f in active])
+
+    def step(self, state: State) -> Command:
+        """One control tick: the torques for ``state`` and the diagnostics.
+
+        Never raises on a failed solve (the command is then :class:`SafeFallback`'s);
+        raises :class:`coex_ctrl.controller.SafeStopError` on a non-finite state.
+        """
+        check_state(state, self.model)
+        cfg = self.config
+        t0 = time.perf_counter()
+        kin = kinematics.compute(self.model, state.q, state.v, list(self.wbc.frames))
+        t1 = time.perf_counter()
+        if self.phases is None:
+            self._start(kin)
+        phases, references = self.phases, self.references
+        adjust = (
+            (lambda: self._adjust_footsteps(state, kin))
+            if cfg.step_adjustment_limit > 0.0
+            else None
+        )
+        tau_plan = phases.update(state.t, state, kin, adjust)
+        zmp_now = references.advance(tau_plan)
+        support = self._support(tau_plan)
+        gait_time = time.perf_counter() - t1
+        com_ref, com_vel, com_acc = references.com(tau_plan)
+        held = sum(phases.holds(f) for f in SOLE.values())
+        signals = FeedbackSignals(
+            t=state.t,
+            dt=cfg.dt,
+            com=kin.com,
+            com_velocity=kin.J_com @ state.v,
+            zmp=state.zmp[:2],
+            zmp_ref=zmp_now,
+            com_ref=com_ref,
+            com_velocity_ref=com_vel,
+            com_acceleration_ref=com_acc,
+            single_support=held == 1,
+            lateral=held >= 1,
+            omega=references.omega,
+            soles=np.array([kin.pos["l_sole"][:2], kin.pos["r_sole"][:2]]),
+        )
+        t3 = time.perf_counter()
+        centroidal = self.feedback.update(signals)
+        feedback_time = time.perf_counter() - t3
+        levels = walking_levels(
+            self.tasks, support, centroidal, cfg.descent_speed, cfg.gains.torso_damping
+        )
+        self.tasks.forces.reference = self._force_reference(centroidal.force_share)
+        result = self.wbc.solve(state.q, state.v, levels, kin=kin)
+        ok = result.hqp.usable and np.all(np.isfinite(result.tau))
+        if ok:
+            tau = result.tau
+            self.fallback.good(tau)
+            self.skips += not result.hqp.ok
+        else:
+            self.failures += 1
+            in_contact = [f for f in SOLE.values() if state.feet[f].contact]
+            tau = self.fallback.torques(state.q, in_contact)
+        diagnostics = {
+            "qp_status": 0 if result.hqp.ok else 2 if ok else 1,
+            "qp_failed": self.failures,
+            "qp_skipped": self.skips,
+            "phase": PHASES[phases.phase()],
+            "plan_delay": phases.delay,
+            "steps_done": phases.step_index,
+            "landing_error": phases.landing_error,
+            "plan_offset": references.plan_offset,
+            "solve_time": result.timings["solve"],
+            "kinematics_time": t1 - t0,
+            "gait_time": gait_time,
+            "feedback_time": feedback_time,
+            "model_time": result.timings["model"],
+            "build_time": result.timings["build"],
+            "com_ref": centroidal.com_ref,
+            "zmp_ref": np.array([*zmp_now, references.ground]),
+            "com_error": centroidal.com_ref - kin.com,
+            "torso_error": self.tasks.torso_roll.error(kin)[3:],
+            **centroidal.diagnostics,
+        }
+        for name, r in zip(result.level_names, result.hqp.residuals, strict=True):
+            diagnostics[f"residual_{name}"] = r.equality
+        return Command(tau, diagnostics)

@@ -1,0 +1,187 @@
+"""The walking phase machine: which soles the stack holds, which one swings, and when.
+
+Double support, left support, right support, on a footstep plan run in *plan time*
+``τ = t - delay``, where ``delay`` grows while a late touchdown is awaited.
+
+- **Liftoff.** A sole leaves the problem through its contact ramp: its normal-force bound
+  falls to zero over ``ramp_time`` before the plan's liftoff (a sole being released keeps
+  its bounded forces but leaves the physics level's stance rows,
+  :mod:`coex_ctrl.contacts`), then it swings along a quintic path
+  (:func:`coex_ctrl.gait.swing_trajectory`) from where it really lifted off to its
+  footprint, ``touchdown_depth`` below the ground, aimed so that the sole is over the
+  footprint where the path meets the ground (docs/experiments/004-swing-path.md).
+- **Touchdown.** Detected by the sole's sensor once half of the swing has passed and the
+  sole is within ``touchdown_radius`` of its footprint (early touchdown: the swing ends
+  there; a contact further away is a scuff and the swing goes on,
+  docs/experiments/005-touchdown-radius.md), or, at the planned time without contact,
+  after the foot keeps descending at ``descent_speed`` for at most ``max_delay`` (late
+  touchdown: the plan waits; a contact then counts wherever it is).
+- **A lost stance sole.** A planned stance sole that its sensor sees off the ground for
+  ``sensor_ticks`` ticks is released, brought back down level and taken back when it
+  touches again; it keeps its horizontal place meanwhile
+  (docs/experiments/016-sole-release.md).
+
+Frames: world (z up, x forward); positions m, times s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from coex_ctrl.contacts import FlatFootContact
+from coex_ctrl.gait import FootstepPlan, swing_trajectory
+from coex_ctrl.interface import State
+from coex_ctrl.kinematics import Kinematics
+
+__all__ = ["PHASES", "SOLE", "PhaseMachine", "PhaseTiming"]
+
+SOLE = {"left": "l_sole", "right": "r_sole"}
+PHASES = {"double": 0, "left": 1, "right": 2}  # the "phase" diagnostic's values
+
+
+class PhaseTiming(Protocol):
+    """What the phase machine reads of the walking configuration (s, m, m/s)."""
+
+    ramp_time: float
+    clearance: float
+    touchdown_depth: float
+    touchdown_radius: float
+    descent_speed: float
+    max_delay: float
+    sensor_ticks: int
+    dt: float
+
+
+class PhaseMachine:
+    """Contacts and swing of a walk on ``plan``.
+
+    Args:
+        plan: the footstep plan (world, m and s); replaced by :meth:`update`'s
+            ``before_liftoff`` when the plan is adjusted.
+        contacts: the two soles' contacts, keyed by sole frame; the machine ramps them.
+        ground: height of the floor under the initial soles, m.
+        config: the walking configuration (:class:`PhaseTiming`'s fields).
+
+    Attributes:
+        delay: how far plan time lags the clock, s.
+        step_index: the next step to take (or the one swinging).
+        swinging: the side in the air, or None.
+        swing_path: the swing's path, a function of plan time, or None.
+        landed: step index -> (3,) sole position at its touchdown, m.
+        landing_error: horizontal distance of the last touchdown from its footprint, m.
+    """
+
+    def __init__(
+        self,
+        plan: FootstepPlan,
+        contacts: dict[str, FlatFootContact],
+        ground: float,
+        config: PhaseTiming,
+    ) -> None:
+        self.plan = plan
+        self.contacts = contacts
+        self.ground = ground
+        self.config = config
+        self.delay = 0.0
+        self.step_index = 0
+        self.swinging: str | None = None
+        self.swing_path: Callable | None = None
+        self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
+        self.landed: dict[int, np.ndarray] = {}
+        self.landing_error = np.nan
+
+    def update(
+        self,
+        t: float,
+        state: State,
+        kin: Kinematics,
+        before_liftoff: Callable[[], None] | None = None,
+    ) -> float:
+        """Switch contacts and swing at time ``t`` (s); returns the plan time.
+
+        ``before_liftoff`` is called when a sole is about to swing, before its path is
+        made; it may replace :attr:`plan` (the DCM step adjustment).
+        """
+        cfg = self.config
+        tau = t - self.delay
+        steps = self.plan.steps
+        if self.swinging is None and self.step_index < len(steps):
+            step = steps[self.step_index]
+            contact = self.contacts[SOLE[step.side]]
+            t_lift = step.t_liftoff
+            if tau >= t_lift - cfg.ramp_time:
+                contact.ramp_to(0.0)
+            if contact.weight == 0.0 and tau >= t_lift:
+                if before_liftoff is not None:
+                    before_liftoff()
+                    step = self.plan.steps[self.step_index]
+                self.swinging = step.side
+                p0 = kin.pos[SOLE[step.side]].copy()
+                p1 = np.array([*step.position, self.ground - cfg.touchdown_depth])
+                self.swing_path = swing_trajectory(
+                    p0, p1, t_lift, step.t_touchdown, cfg.clearance, self.ground
+                )
+        elif self.swinging is not None:
+            step = steps[self.step_index]
+            sole = SOLE[step.side]
+            half = tau >= 0.5 * (step.t_liftoff + step.t_touchdown)
+            late = tau >= step.t_touchdown
+            waited = t - (step.t_touchdown + self.delay)
+            if late and not state.feet[sole].contact and waited < cfg.max_delay - 1e-12:
+                self.delay += cfg.dt  # the plan waits for the foot
+                tau = t - self.delay
+            near = np.linalg.norm(kin.pos[sole][:2] - step.position) <= cfg.touchdown_radius
+            landed = state.feet[sole].contact and (late or (half and near))
+            if landed or (late and waited >= cfg.max_delay):
+                self.contacts[sole].ramp_to(1.0)
+                self.landed[self.step_index] = kin.pos[sole].copy()
+                self.landing_error = float(np.linalg.norm(kin.pos[sole][:2] - step.position))
+                self.swinging = None
+                self.swing_path = None
+                self.step_index += 1
+        self._follow_sensors(state, tau)
+        for c in self.contacts.values():
+            c.advance(cfg.dt)
+        return tau
+
+    def _follow_sensors(self, state: State, tau: float) -> None:
+        """Release a planned stance sole its sensor sees off the ground, and take it back
+        once it touches again; each change needs ``sensor_ticks`` consecutive readings."""
+        plan = self.plan
+        upcoming = plan.steps[self.step_index] if self.step_index < len(plan.steps) else None
+        for side, sole in SOLE.items():
+            planned_release = (
+                upcoming is not None
+                and upcoming.side == side
+                and tau >= upcoming.t_liftoff - self.config.ramp_time
+            )
+            if side == self.swinging or planned_release:
+                self.disagree[sole] = 0
+                continue
+            contact = self.contacts[sole]
+            held = contact.target > 0.0
+            if state.feet[sole].contact != held:
+                self.disagree[sole] += 1
+            else:
+                self.disagree[sole] = 0
+            if self.disagree[sole] >= self.config.sensor_ticks:
+                contact.ramp_to(0.0 if held else 1.0)
+                self.disagree[sole] = 0
+
+    def holds(self, sole: str) -> bool:
+        """The physics level holds this sole still (in contact, not being released)."""
+        contact = self.contacts[sole]
+        return contact.weight > 0.0 and not contact.releasing
+
+    def swinging_sole(self) -> str | None:
+        """The frame of the sole in the air, or None."""
+        return SOLE.get(self.swinging)
+
+    def phase(self) -> str:
+        """ "double", or the side of the single support."""
+        if self.swinging is None:
+            return "double"
+        return "left" if self.swinging == "right" else "right"

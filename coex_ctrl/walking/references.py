@@ -1,0 +1,137 @@
+"""The walk's online references: the ZMP of the plan, the CoM of the preview servo, the
+CoM height, and the DCM step adjustment.
+
+- **ZMP.** The footstep plan's ZMP reference (:func:`coex_ctrl.gait.zmp_reference`), its
+  sideways part pulled ``zmp_inset`` inside the sole centre lines, double-support
+  transfers scaled alike: the CoM then sways towards each stance sole's inner edge, where
+  the CoP can start to hold it, with the pelvis roll within about ±10°
+  (docs/experiments/002-zmp-inset.md).
+- **CoM.** The Kajita 2003 preview servo (:class:`coex_ctrl.gait.PreviewController`),
+  stepped online, both horizontal axes, at a height that comes down by ``com_dip`` in
+  each double support (:func:`coex_ctrl.gait.com_height`), which keeps both knees bent
+  through long steps (docs/experiments/003-bent-knees-com-dip.md).
+- **DCM step adjustment** (``step_adjustment_limit`` > 0; off by default,
+  docs/experiments/006-dcm-step-adjustment.md). The divergent component of motion
+  ``ξ = c + ċ / ω`` moves away from the ZMP as ``ξ̇ = ω (ξ - p)``: an error
+  ``e = ξ - ξ_ref`` against the servo's CoM at liftoff grows to ``e exp(ω T)`` by the
+  touchdown a swing of ``T`` later, and the footprint moved by that much along x puts the
+  next support under the DCM the robot really has (the capture point of Pratt et al.
+  2006; step location adjustment as in Griffin et al. 2017). The later footprints move
+  too, keeping the step length from the moved one, and the ZMP reference follows.
+
+Frames: world (z up, x forward); positions m, times s (plan time).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from coex_ctrl.gait import FootstepPlan, PreviewController, com_height, shift_steps, zmp_reference
+from coex_ctrl.kinematics import Kinematics
+
+__all__ = ["GaitReferences", "ReferenceConfig"]
+
+
+class ReferenceConfig(Protocol):
+    """What the references read of the walking configuration (m, s)."""
+
+    zmp_inset: float
+    com_dip: float
+    preview_time: float
+    step_adjustment_limit: float
+    dt: float
+
+
+class GaitReferences:
+    """The ZMP and CoM references of a walk, started from the measured stance.
+
+    Args:
+        plan: the footstep plan, from the initial soles.
+        kin: the kinematics at the first tick (soles and CoM).
+        gravity: (3,) gravity of the model, m/s².
+        config: the walking configuration (:class:`ReferenceConfig`'s fields).
+
+    Attributes:
+        zmp_table: (N, 2) ZMP reference sampled every tick from plan time 0 to the preview
+            horizon past the plan's end, m.
+        servo: (3, 2) the servo's CoM position, velocity and acceleration (x, y).
+        omega: natural frequency of the linear inverted pendulum, rad/s.
+        ground: height of the floor under the initial soles, m.
+        plan_offset: how far the step adjustments moved the footprints along x, m.
+    """
+
+    def __init__(
+        self, plan: FootstepPlan, kin: Kinematics, gravity: np.ndarray, config: ReferenceConfig
+    ) -> None:
+        self.config = cfg = config
+        left, right = kin.pos["l_sole"], kin.pos["r_sole"]
+        self.y_mid = 0.5 * (left[1] + right[1])
+        self.half_width = 0.5 * float(np.linalg.norm((left - right)[:2]))
+        self.ground = 0.5 * (left[2] + right[2])
+        self.com_height = float(kin.com[2])
+        self.omega = float(np.sqrt(-gravity[2] / (self.com_height - self.ground)))
+        self.preview = PreviewController(
+            self.com_height - self.ground, cfg.dt, preview_time=cfg.preview_time
+        )
+        self.zmp_table = self._zmp_reference(plan)
+        self.height = com_height(plan, self.com_height, cfg.com_dip)
+        self.servo = np.zeros((3, 2))
+        self.servo[0] = kin.com[:2]
+        self.servo_error = np.zeros(2)
+        self.plan_offset = 0.0
+
+    def _zmp_reference(self, plan: FootstepPlan) -> np.ndarray:
+        """(N, 2) ZMP reference of ``plan``, m, its sideways part pulled ``zmp_inset``
+        inside the sole lines (the straight plan's lines are y_mid ± half_width)."""
+        cfg = self.config
+        n = round((plan.duration + cfg.preview_time) / cfg.dt) + 2
+        table = zmp_reference(plan, np.arange(n) * cfg.dt)
+        inset = 1.0 - cfg.zmp_inset / self.half_width
+        table[:, 1] = self.y_mid + inset * (table[:, 1] - self.y_mid)
+        return table
+
+    def advance(self, tau: float) -> np.ndarray:
+        """One step of the preview servo at plan time ``tau``; returns the (2,) ZMP
+        reference now, m."""
+        k = min(round(tau / self.config.dt), len(self.zmp_table) - 1)
+        p = self.preview
+        n = p.G_p.size
+        window = self.zmp_table[k + 1 : k + 1 + n]
+        if len(window) < n:
+            window = np.vstack([window, np.repeat(self.zmp_table[-1:], n - len(window), 0)])
+        zmp_now = self.zmp_table[k]
+        self.servo_error += p.C @ self.servo - zmp_now
+        jerk = -p.K_i * self.servo_error - p.K_x @ self.servo - p.G_p @ window
+        self.servo = p.A @ self.servo + np.outer(p.B, jerk)
+        return zmp_now
+
+    def com(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The (3,) CoM reference, its velocity and acceleration at plan time ``tau``
+        (m, m/s, m/s²): the servo's x and y, the height path's z."""
+        z, dz, ddz = self.height(tau)
+        return (
+            np.array([*self.servo[0], z]),
+            np.array([*self.servo[1], dz]),
+            np.array([*self.servo[2], ddz]),
+        )
+
+    def adjust_footsteps(
+        self, plan: FootstepPlan, step_index: int, xi: float
+    ) -> FootstepPlan:
+        """The plan with footprint ``step_index`` and those after it moved along x by the
+        grown sagittal DCM error (module docstring), bounded by ``step_adjustment_limit``.
+
+        Args:
+            xi: the measured DCM along x, ``c_x + ċ_x / ω``, m.
+        """
+        step = plan.steps[step_index]
+        xi_ref = self.servo[0, 0] + self.servo[1, 0] / self.omega
+        growth = np.exp(self.omega * (step.t_touchdown - step.t_liftoff))
+        limit = self.config.step_adjustment_limit
+        shift = float(np.clip(growth * (xi - xi_ref), -limit, limit))
+        plan = shift_steps(plan, step_index, np.array([shift, 0.0]))
+        self.zmp_table = self._zmp_reference(plan)
+        self.plan_offset += shift
+        return plan
