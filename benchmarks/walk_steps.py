@@ -4,7 +4,7 @@ Runs each given wearer for the given time on a straight walk (by default ten ste
 0.08 m, period 0.6 s, first swing left, from the walking scenarios' stance with the knees
 bent by 0.4 rad) with each feedback law, the controller's model
 either the wearer's own or the nominal wearer's, optionally pushed by the paper's four
-pushes and with ``WalkingConfig`` fields overridden, in a process pool (all cores), and
+pushes and with ``WalkingConfig`` or ``Gains`` fields overridden, in a process pool (all cores), and
 prints one table row per run (with the median HQP solve time in double and in single
 support, from the diagnostics) and the count of runs without a fall.
 
@@ -21,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from coex_ctrl.gains import Gains
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import PHASES, WalkingConfig, WalkingController
@@ -28,6 +29,8 @@ from sim.disturbances import PAPER_PUSHES
 from sim.runner import RunConfig, run
 from sim.subjects import coupled_spec, nominal_wearer, study_wearer
 from sim.world import WorldConfig, build_world, standing_pose
+
+GAINS_FIELDS = set(Gains.__dataclass_fields__)
 
 
 def walk(
@@ -46,7 +49,9 @@ def walk(
     world.reset(standing_pose(world.robot, knee))
     modelled = wearer if own_model else nominal_wearer()
     model = RobotModel.from_mujoco(coupled_spec(modelled, exo_height=wearer.height).compile())
-    config = WalkingConfig(gait=gait, feedback=feedback, **overrides)
+    gains = {k: v for k, v in overrides.items() if k in GAINS_FIELDS}
+    walking = {k: v for k, v in overrides.items() if k not in GAINS_FIELDS}
+    config = WalkingConfig(gait=gait, feedback=feedback, gains=Gains(**gains), **walking)
     ctrl = WalkingController(model, standing_pose(model, knee)[7:], config)
     result = run(world, ctrl, RunConfig(duration=duration), PAPER_PUSHES if pushes else [])
     trace, outcome = result.trace, result.outcome
@@ -54,8 +59,8 @@ def walk(
     roll = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
     walking = trace.t > gait.t_start
     landing = " / ".join(
-        f"{1000 * np.linalg.norm(ctrl.landed[k][:2] - ctrl.plan.steps[k].position):.1f}"
-        for k in sorted(ctrl.landed)
+        f"{1000 * np.linalg.norm(ctrl.phases.landed[k][:2] - ctrl.plan.steps[k].position):.1f}"
+        for k in sorted(ctrl.phases.landed)
     )
     fall = f"at {outcome.t_fall:.2f} s" if outcome.fell else "no"
     com_y = 1000 * trace.com[walking, 1]
@@ -73,10 +78,13 @@ def walk(
 
 
 def _override(text: str) -> tuple[str, float]:
-    """``name=value`` of a WalkingConfig field (a float)."""
+    """``name=value`` of a WalkingConfig or Gains field (a float)."""
     name, _, value = text.partition("=")
-    if name not in WalkingConfig.__dataclass_fields__ or name in ("gait", "feedback"):
-        raise argparse.ArgumentTypeError(f"--set {text!r}: no WalkingConfig field {name!r}")
+    walking = set(WalkingConfig.__dataclass_fields__) - {"gait", "feedback", "gains"}
+    if name not in walking | GAINS_FIELDS:
+        raise argparse.ArgumentTypeError(
+            f"--set {text!r}: no WalkingConfig or Gains field {name!r}"
+        )
     try:
         return name, float(value)
     except ValueError:

@@ -86,9 +86,7 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
         return BalanceController(model, q_ref, BalanceConfig(**common))
     if c.name in FEEDBACKS:
         walking = {k: v for k, v in asdict(scenario.gait).items() if k not in GAIT_PLAN_FIELDS}
-        config = WalkingConfig(
-            gait=gait_parameters(scenario), feedback=c.name, **walking, **common
-        )
+        config = WalkingConfig(gait=gait_parameters(scenario), feedback=c.name, **walking, **common)
         return WalkingController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")
 

@@ -73,9 +73,7 @@ class ControllerSection:
     )
     kp: float = _f(3000.0, "pd: joint stiffness, N m/rad", 0.0, 1e5)
     kd: float = _f(100.0, "pd: joint damping, N m s/rad", 0.0, 1e4)
-    solver: str = _f(
-        _WALKING.solver, "balance, walking: HQP back-end", choices=DAMPED_SOLVERS
-    )
+    solver: str = _f(_WALKING.solver, "balance, walking: HQP back-end", choices=DAMPED_SOLVERS)
     mu: float = _f(
         _WALKING.mu, "balance, walking: friction coefficient the controller assumes", 0.05, 3.0
     )
@@ -130,9 +128,10 @@ class GaitSection:
 
 # Keys of earlier versions: the new key, or why the key went.
 RENAMED = {
-    **{f"controller.{k}": f"gains.{k}" for k in (
-        "kp_com", "kd_com", "kp_torso", "kd_torso", "kp_posture", "kd_posture"
-    )},  # fmt: skip
+    **{
+        f"controller.{k}": f"gains.{k}"
+        for k in ("kp_com", "kd_com", "kp_torso", "kd_torso", "kp_posture", "kd_posture")
+    },  # fmt: skip
     "gait.step_adjustment": "gait.step_adjustment_limit",
 }
 REMOVED = {

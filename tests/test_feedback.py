@@ -106,11 +106,12 @@ def test_com_level_keeps_lateral_row_only_where_the_com_can_move_sideways() -> N
     for feedback in (ZmpImpedanceFeedback(mass=120.0), AdmittanceFeedback(mass=120.0)):
         for single, lateral in ((True, True), (False, True), (False, False)):
             cmd = feedback.update(_signals(single_support=single, lateral=lateral))
-            assert cmd.levels[0].tasks[0].mask == (True, lateral, True)
+            axes = ("x", "y", "z") if lateral else ("x", "z")
+            assert cmd.levels[0].tasks[0].axes == axes
     cmc = MomentumFeedback(mass=120.0)
     for lateral in (True, False):
-        mask = cmc.update(_signals(single_support=False, lateral=lateral)).levels[0].tasks[0].mask
-        assert mask[:3] == (True, lateral, True)
+        axes = cmc.update(_signals(single_support=False, lateral=lateral)).levels[0].tasks[0].axes
+        assert axes == (("x", "y", "z") if lateral else ("x", "z"))
 
 
 def test_cmc_rows_are_the_centroidal_momentum_rates(model: RobotModel) -> None:
@@ -178,4 +179,4 @@ def test_bac_sideways_admittance_runs_in_single_support_only() -> None:
         cmd = double.update(_signals(zmp=error, single_support=False))
     assert single.delta[1] > 0.0
     assert double.delta[1] == 0.0
-    assert cmd.levels[0].tasks[0].mask == (True, True, True)
+    assert cmd.levels[0].tasks[0].axes == ("x", "y", "z")

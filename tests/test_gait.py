@@ -11,7 +11,6 @@ from coex_ctrl.gait import (
     GaitParameters,
     PreviewController,
     com_height,
-    minimum_jerk,
     plan_footsteps,
     shift_steps,
     swing_trajectory,

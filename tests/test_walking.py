@@ -45,13 +45,13 @@ def test_first_steps_do_not_fall(first_steps) -> None:
     controller, result, _ = first_steps
     assert not result.outcome.fell, result.outcome.fall_reason
     assert result.outcome.error is None
-    assert controller.step_index >= 3
+    assert controller.phases.step_index >= 3
 
 
 def test_swing_feet_land_within_a_centimetre_of_the_plan(first_steps) -> None:
     controller, _, _ = first_steps
     for k in (0, 1):
-        landed, planned = controller.landed[k][:2], controller.plan.steps[k].position
+        landed, planned = controller.phases.landed[k][:2], controller.plan.steps[k].position
         assert np.linalg.norm(landed - planned) < 0.01, (k, landed, planned)
 
 
@@ -127,33 +127,33 @@ def test_step_adjustment_moves_the_plan_by_the_grown_dcm_error() -> None:
     kin = kinematics.compute(model, q, np.zeros(model.nv), list(controller.wbc.frames))
     controller._start(kin)
     state = SimpleNamespace(v=np.zeros(model.nv))
-    before, table = controller.plan, controller.zmp_table.copy()
-    controller.step_index = 2
+    before, table = controller.plan, controller.references.zmp_table.copy()
+    controller.phases.step_index = 2
     step = before.steps[2]
     T = step.t_touchdown - step.t_liftoff
-    controller.servo[:] = 0.0
-    controller.servo[0] = kin.com[:2] + [0.01, 0.0]  # the CoM 1 cm behind, both at rest
+    controller.references.servo[:] = 0.0
+    controller.references.servo[0] = kin.com[:2] + [0.01, 0.0]  # the CoM 1 cm behind, both at rest
     controller._adjust_footsteps(state, kin)
-    shift = -0.01 * np.exp(controller.omega * T)
+    shift = -0.01 * np.exp(controller.references.omega * T)
     assert -0.05 < shift < -0.02
     for k, (old, new) in enumerate(zip(before.steps, controller.plan.steps, strict=True)):
         moved = shift if k >= 2 else 0.0
         assert new.position == pytest.approx(old.position + [moved, 0.0])
         assert new.t_touchdown == old.t_touchdown
-    assert controller.plan_offset == pytest.approx(shift)
+    assert controller.references.plan_offset == pytest.approx(shift)
     i = round(before.steps[3].t_liftoff / config.dt)  # single support on footprint 2
-    assert controller.zmp_table[i, 0] == pytest.approx(table[i, 0] + shift)
-    assert controller.zmp_table[i, 1] == pytest.approx(table[i, 1])
+    assert controller.references.zmp_table[i, 0] == pytest.approx(table[i, 0] + shift)
+    assert controller.references.zmp_table[i, 1] == pytest.approx(table[i, 1])
     assert np.array_equal(
-        controller.zmp_table[: round(step.t_liftoff / config.dt)],
+        controller.references.zmp_table[: round(step.t_liftoff / config.dt)],
         table[: round(step.t_liftoff / config.dt)],
     )
-    controller.servo[0, 0] = kin.com[0] - 0.1  # 10 cm ahead: the move is bounded
+    controller.references.servo[0, 0] = kin.com[0] - 0.1  # 10 cm ahead: the move is bounded
     controller._adjust_footsteps(state, kin)
     assert controller.plan.steps[2].position[0] == pytest.approx(
         before.steps[2].position[0] + shift + 0.05
     )
-    assert controller.plan_offset == pytest.approx(shift + 0.05)
+    assert controller.references.plan_offset == pytest.approx(shift + 0.05)
 
 
 @pytest.mark.parametrize(
@@ -180,15 +180,15 @@ def test_touchdown_needs_the_sole_near_its_footprint(when: str, offset: float, l
     sole = {"left": "l_sole", "right": "r_sole"}[step.side]
     controller.contacts[sole].ramp_to(0.0)
     controller.contacts[sole].weight = 0.0
-    controller.swinging = step.side
+    controller.phases.swinging = step.side
     fraction = {"quarter": 0.25, "mid": 0.6, "late": 1.05}[when]
     t = step.t_liftoff + fraction * (step.t_touchdown - step.t_liftoff)
     kin.pos[sole] = np.array([*(step.position + [-offset, 0.0]), kin.pos[sole][2]])
     touching = FootSensor(np.zeros(6), np.zeros(2), True)
     state = SimpleNamespace(feet={"l_sole": touching, "r_sole": touching})
-    controller._update_phase(t, state, kin)
-    assert (controller.swinging is None) == lands
-    assert controller.step_index == (1 if lands else 0)
+    controller.phases.update(t, state, kin)
+    assert (controller.phases.swinging is None) == lands
+    assert controller.phases.step_index == (1 if lands else 0)
     assert controller.contacts[sole].target == (1.0 if lands else 0.0)
 
 
@@ -219,17 +219,18 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert walk.gait.n_steps == 10
     walk = walk.replace(controller=replace(walk.controller, name=name))
     # not the controller's defaults, so that the wiring is what is tested
-    walk = walk.replace(gait=replace(walk.gait, touchdown_depth=0.003, aim_touchdown=False))
+    walk = walk.replace(gait=replace(walk.gait, touchdown_depth=0.003, com_dip=0.01))
+    walk = walk.replace(gains=replace(walk.gains, kp_com=90.0, torso_damping=0.04))
     world = experiment.make_world(walk)
     controller = experiment.build_controller(walk, experiment.controller_model(walk, world.wearer))
     assert isinstance(controller, WalkingController)
     assert isinstance(controller.feedback, FEEDBACKS[name])
     assert controller.config.gait.step_length == walk.gait.step_length
     assert controller.config.clearance == walk.gait.clearance
-    assert controller.config.step_adjustment_limit == walk.gait.step_adjustment == 0.0
-    assert controller.config.swing_horizontal_end == walk.gait.horizontal_end
-    assert controller.config.swing_ramp == (walk.gait.swing_ramp or None)
-    assert controller.config.swing_aim == walk.gait.aim_touchdown
+    assert controller.config.step_adjustment_limit == walk.gait.step_adjustment_limit == 0.0
+    assert controller.config.com_dip == walk.gait.com_dip == 0.01
+    assert controller.config.gains.kp_com == walk.gains.kp_com == 90.0
+    assert controller.config.gains.torso_damping == walk.gains.torso_damping == 0.04
     assert controller.config.touchdown_depth == walk.gait.touchdown_depth
 
 

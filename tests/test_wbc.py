@@ -151,8 +151,8 @@ def test_tasks_rows_have_the_documented_shapes(mj_and_model) -> None:
     kin = compute(model, q, v, ["l_sole", "r_sole", "torso"])
     ctx = TaskContext(model, q, v, kin, 24)
     for task, rows in (
-        (ComTask(mask=(True, False, True)), 2),
-        (FramePoseTask("torso", mask=(False,) * 3 + (True,) * 3), 3),
+        (ComTask(axes=("x", "z")), 2),
+        (FramePoseTask("torso", axes=("roll", "pitch", "yaw")), 3),
         (FramePoseTask("l_sole"), 6),
         (PostureTask(q[7:]), 8),
         (ForceRegularizationTask(), 24),

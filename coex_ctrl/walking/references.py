@@ -117,9 +117,7 @@ class GaitReferences:
             np.array([*self.servo[2], ddz]),
         )
 
-    def adjust_footsteps(
-        self, plan: FootstepPlan, step_index: int, xi: float
-    ) -> FootstepPlan:
+    def adjust_footsteps(self, plan: FootstepPlan, step_index: int, xi: float) -> FootstepPlan:
         """The plan with footprint ``step_index`` and those after it moved along x by the
         grown sagittal DCM error (module docstring), bounded by ``step_adjustment_limit``.
 
