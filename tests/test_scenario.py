@@ -51,6 +51,10 @@ BAD = {
         "[uncertainty]\nupper_body_shift = [0.0, 0.3, 0.0]\n",
         "uncertainty.upper_body_shift",
     ),
+    "gain out of range": ("[gains]\nkp_com = -1.0\n", "gains.kp_com"),
+    "gain under its old key": ("[controller]\nkp_com = 90.0\n", "now gains.kp_com"),
+    "renamed gait key": ("[gait]\nstep_adjustment = 0.05\n", "now gait.step_adjustment_limit"),
+    "removed swing option": ("[gait]\nswing_ramp = 0.05\n", "gait.swing_ramp was removed"),
     "log rate not dividing": (
         "[control]\nrate_hz = 500.0\n[log]\nrate_hz = 300.0\n",
         "log.rate_hz",

@@ -159,3 +159,23 @@ def test_tasks_rows_have_the_documented_shapes(mj_and_model) -> None:
     ):
         A, b = task.equations(ctx)
         assert A.shape == (rows, model.nv + 24) and b.shape == (rows,)
+    # the axes select rows in their own order, whatever the order given
+    A, _ = FramePoseTask("torso", axes=("yaw", "roll")).equations(ctx)
+    assert np.array_equal(A[:, :14], kin.J["torso"][[3, 5]])
+    with pytest.raises(ValueError, match=r"unknown task axis 'twist'; expected some of \['x'"):
+        ComTask(axes=("x", "twist")).equations(ctx)
+
+
+def test_gains_refuse_negative_values_and_the_undamped_back_end(mj_and_model) -> None:
+    """Gains name a negative field; a damped torso level refuses DAQP's native hierarchy."""
+    from coex_ctrl.controller import BalanceConfig
+    from coex_ctrl.gains import Gains
+
+    _, model = mj_and_model
+    with pytest.raises(ValueError, match=r"Gains.kd_com must be a finite number >= 0, got -1.0"):
+        Gains(kd_com=-1.0)
+    q, _ = _stance_state(model, np.random.default_rng(4))
+    with pytest.raises(ValueError, match=r"BalanceConfig: the torso level is damped"):
+        BalanceController(model, q[7:], BalanceConfig(solver="daqp"))
+    undamped = BalanceConfig(gains=Gains(torso_damping=0.0), solver="daqp")
+    assert BalanceController(model, q[7:], undamped).config.solver == "daqp"

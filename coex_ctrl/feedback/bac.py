@@ -12,10 +12,9 @@ divergent component of motion (DCM) ``ξ = c + ċ / ω``:
    desired one slows the CoM reference, which moves the ZMP forward (``p = c - c̈ / ω²``).
    The leak ``T_l`` returns ``δ`` to zero once the errors are gone. Only the position
    reference moves: with ``δ̇`` in the velocity reference too, the CoM task's ``K_d``
-   turned the measured ZMP error straight into CoM acceleration, a loop of gain
-   ``K_d A / ω²`` (about 5.7) closed within one tick (the ZMP answers the acceleration at
-   once), which held the ZMP on a sole edge in quiet stance (the heel for wearer 2, the
-   toes for wearer 12);
+   would turn the measured ZMP error straight into CoM acceleration, a loop of gain
+   ``K_d A / ω²`` (about 5.7) closed within one tick, which holds the ZMP on a sole edge
+   in quiet stance (docs/experiments/019-bac-admittance.md);
 3. force distribution (the "foot force difference" of Kajita 2010): in double support the
    weight share of each sole follows where ``p_d`` lies between them, as the reference of
    the stack's force level (the internal forces the higher levels leave free).
@@ -23,9 +22,8 @@ divergent component of motion (DCM) ``ξ = c + ċ / ω``:
 Tuning (default): ``k_ξ`` = 2.0 1/s (DCM convergence beyond the pendulum's own ω),
 ``A`` = 2.0 1/s (CoM admittance), ``T_l`` = 1.0 s, ``|δ| <= 0.05`` m. The y axis of the CoM
 is tracked when it can move (``FeedbackSignals.lateral``), its admittance runs in single
-support only: in double support the force split acts on the sideways ZMP already (with
-both, wearers 2 and 12 fell 5.0 and 4.3 s into the pushed paper walk, with the split
-alone at 9.1 and 8.1 s).
+support only: in double support the force split acts on the sideways ZMP already, and the
+two together fell sooner on the pushed paper walk (docs/experiments/019-bac-admittance.md).
 """
 
 from __future__ import annotations

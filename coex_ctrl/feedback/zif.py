@@ -19,8 +19,8 @@ the CoM towards ``δ`` the ZMP must first move behind it), at a rate that grows 
 CoM task's damping ``k_d``: above the CoM task's bandwidth the loop behaves as an
 integrator of gain ``G ω_v² k_d / ω²``. With ``G`` = 0.2, ``ω_v`` = 2π·0.3 rad/s, damping
 ratio 1 and the walking CoM gains (``k_d`` = 20 1/s) that crossover is 1.4 rad/s, well
-below the CoM task's 10 rad/s and the contact transients, where a first version
-(``G`` = 0.35, 0.8 Hz, crossover 25 rad/s) oscillated in quiet stance. ``M_v = m`` (the
+below the CoM task's 10 rad/s and the contact transients; a crossover above them
+oscillates in quiet stance (docs/experiments/015-zif-gains.md). ``M_v = m`` (the
 model's mass); ``|δ| <= 0.05`` m; ``e`` is zero while no ZMP is measured. The y shift is
 tracked only while the CoM can move sideways (``FeedbackSignals.lateral``).
 """

@@ -4,7 +4,8 @@ Frames and units: world z (up), m; velocities m/s, accelerations m/s², times s.
 
 At a constant CoM height the legs of a long step run out of reach: the trailing leg is
 straight at its liftoff, when the CoM is 0.13 to 0.15 m ahead of its foot, and the
-stance knee straightens through the swing, at its motor's torque limit (README, walking).
+stance knee straightens through the swing, at its motor's torque limit
+(docs/experiments/003-bent-knees-com-dip.md).
 The height here comes down by ``dip`` around each double support and back up around each
 single support, as a walking human's does: its knots are the plan's phase midpoints,
 

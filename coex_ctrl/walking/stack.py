@@ -10,14 +10,14 @@ double support, :func:`coex_ctrl.wbc.stance_rows`). Below it, highest first:
    support: the torso's pitch shares a level with what moves the CoM
    (docs/experiments/001-torso-pitch-level.md);
 3. **sole roll**, level, of the swing sole and of a lost one: above the CoM it took the
-   freedom the CoM's lateral acceleration needs;
+   freedom the CoM's lateral acceleration needs (docs/experiments/018-stack-level-order.md);
 4. **torso roll** upright, damped, below the CoM so that it gives;
 5. **posture** (CMC's angular-momentum damping just above it); 6. **contact forces**.
 
 Lateral balance: the legs are rigid in the frontal plane and with flat soles the step
 width is the hip A/A spacing (docs/PROTOCOL.md), so the CoM moves sideways only through
 pelvis roll: about the stance hip in single support, and in double support by the
-first-order roll that the soles' spacing slack leaves.
+first-order roll that the soles' spacing slack leaves (docs/experiments/020-lateral-sway.md).
 """
 
 from __future__ import annotations
