@@ -73,7 +73,7 @@ def test_a_bad_spec_exits_2_with_one_line_before_any_run(tmp_path, capsys, chang
 
 
 def test_shipped_campaigns_are_the_studies_they_name():
-    from sim.campaign import _threshold_searches
+    from sim.campaign.spec import _threshold_searches
 
     paper = tasks(load_campaign(SCENARIOS / "campaign_paper.toml"))
     assert len(paper) == 12 * 3 * 2 and {t.scenario["duration"] for t in paper} == {20.0}
