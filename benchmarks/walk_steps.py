@@ -2,11 +2,11 @@
 
 Runs each given wearer for the given time on a straight walk (by default ten steps of
 0.08 m, period 0.6 s, first swing left, from the walking scenarios' stance with the knees
-bent by 0.4 rad) with each feedback law, the controller's model
-either the wearer's own or the nominal wearer's, optionally pushed by the paper's four
-pushes and with ``WalkingConfig`` fields overridden, in a process pool (all cores), and
-prints one table row per run (with the median HQP solve time in double and in single
-support, from the diagnostics) and the count of runs without a fall.
+bent by 0.4 rad, docs/experiments/003-bent-knees-com-dip.md) with each feedback law, the
+controller's model either the wearer's own or the nominal wearer's, optionally pushed by
+the paper's four pushes and with ``WalkingConfig`` fields overridden, in a process pool
+(all cores), and prints one table row per run (with the median HQP solve time in double
+and in single support, from the diagnostics) and the count of runs without a fall.
 
 Usage: python benchmarks/walk_steps.py [--wearers 2 12] [--duration 4.6] [--model own|nominal]
        [--feedbacks zif bac cmc] [--step-length 0.08] [--steps 10] [--pushes]

@@ -38,9 +38,9 @@ class RunConfig:
 
     Attributes:
         duration: simulated time, s.
-        control_rate_hz: controller ticks per second; a multiple of the physics rate's
-            divisor (the timestep must divide the control period).
-        record_rate_hz: trace samples per second (must divide the control rate).
+        control_rate_hz: controller ticks per second; the physics timestep must divide
+            the control period.
+        record_rate_hz: trace samples per second; must divide the control rate.
         fall_height: the run counts as a fall when the pelvis origin drops below this, m.
         sensors: sensor options (noise, delay, contact threshold).
     """
@@ -210,7 +210,12 @@ def run(
 
     Returns:
         The trace, the outcome (fall, error) and the wall time. A controller exception
-        ends the run; its traceback is in ``outcome.error``.
+        (or a command that is not ``nu`` finite joint torques) ends the run; its traceback
+        is in ``outcome.error``.
+
+    Raises:
+        ValueError: the timestep does not divide the control period, or the record rate
+            does not divide the control rate.
     """
     loop = _Loop(world, config, pushes)
     n_ticks = round(config.duration * config.control_rate_hz)

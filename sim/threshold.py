@@ -2,7 +2,8 @@
 
 A campaign with a ``[threshold]`` table (``analysis = "push_threshold"``) turns each of
 its tasks (scenario x wearer x controller x sweep values x seed, :mod:`sim.campaign`)
-into searches, one per push direction, gait phase and pulse length::
+into searches, one per push direction, gait phase and pulse length (the table's keys,
+with the campaign's: ``docs/campaigns.md``)::
 
     [threshold]
     directions = ["+x", "-x", "+y", "-y"]     # world axes; the walk goes along +x

@@ -1,9 +1,10 @@
 """Check the controller's kinematics and dynamics against MuJoCo on random states.
 
-The default headless job until walking exists (``make run``): it loads the Co-Ex model,
-compares our M, C v + G and frame Jacobians (Tables I and IV) with MuJoCo's own
-(``mj_fullM``, ``qfrc_bias``, ``mj_jacSite``) after the velocity-convention change, and
-times one full evaluation. Pinocchio comparisons live in the test suite.
+``coex-sim validate`` (and ``make run``): it loads the Co-Ex model, compares the
+controller's M, C v + G and frame Jacobians (the paper's Tables I and IV) with MuJoCo's
+own (``mj_fullM``, ``qfrc_bias``, ``mj_jacSite``) after the velocity-convention change
+(:mod:`sim.convention`), and times one full evaluation, in microseconds. Pinocchio
+comparisons live in the test suite.
 """
 
 from __future__ import annotations
