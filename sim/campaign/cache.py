@@ -31,8 +31,9 @@ if TYPE_CHECKING:
 
 REPO = Path(__file__).resolve().parents[2]
 _MODELS = REPO / "models"
-# The simulator's modules and folders a run never executes: they do not enter the code
-# version (paths relative to REPO).
+# The simulator's modules and folders around a run, not in it (the campaign machinery,
+# the threshold bisection, the CLI, statistics, report and validation): they do not enter
+# the code version (paths relative to REPO).
 _NOT_RUN = {
     Path("sim", name)
     for name in ("campaign", "cli.py", "report.py", "stats.py", "threshold.py", "validate.py")
@@ -48,7 +49,7 @@ def _executed(path: Path) -> bool:
 
 def _source_files() -> Iterator[Path]:
     """What a run executes, in a fixed order: the controller's source, the simulator's
-    (but :data:`_NOT_RUN`), and the model files."""
+    (except :data:`_NOT_RUN`), and the model files."""
     yield from sorted((REPO / "coex_ctrl").rglob("*.py"))
     yield from sorted(p for p in (REPO / "sim").rglob("*.py") if _executed(p))
     yield from sorted(p for p in _MODELS.iterdir() if p.is_file())
