@@ -12,26 +12,53 @@ distance of ``x`` to the row's hyperplane (or half-space), ``(a_i x - b_i) / ‖
 A level therefore does not depend on the units or scale of its rows; to make one task
 yield to another, put it on a lower level. Reported residuals are in the rows' own units.
 
-Two back-ends, chosen by name in :func:`solve`:
+Back-ends, chosen by name in :func:`solve` (:data:`SOLVERS`):
 
-* ``"daqp"``: DAQP's native hierarchy (one call, levels marked by break points, every
-  level soft; Arnström, Bemporad and Axehill 2022).
 * ``"cascade:<solver>"``: one QP per level, by DAQP (called directly) or by OSQP or
   ProxQP through ``qpsolvers``. Level k is solved in the null space of the rows the
   higher levels fixed, ``x = x* + Z z``: their equality rows and their violated
   inequality rows (the optimal violations are unique, so those rows' values are fixed).
   Their other inequality rows stay as constraints, relaxed by any violation below
-  ``FIX_TOL``. A level's QP is posed in the basis of the level's singular vectors,
-  where the Hessian is diagonal: DAQP's semi-proximal iterations then act on its zero
-  entries only (the freedom the level leaves), within the one call. A level whose
+  ``FIX_TOL``. A level whose least-squares step meets every inequality solves no QP. A
+  level's QP is posed in the basis of the level's singular vectors, where the Hessian is
+  diagonal: DAQP's semi-proximal iterations then act on its zero entries only (the
+  freedom the level leaves), within the one call (one SVD per level: the pivoted-LQ
+  alternatives were rejected, docs/experiments/013-compiled-floor-lq.md). A level whose
   inequalities can all hold on its least-squares set (the physics level, nearly always)
   is assumed met and solves no QP: the next level's QP holds its rows, and the cascade
-  goes back to solve it only if that QP is infeasible. The levels' linear
-  algebra (SVDs, null spaces, the rows held from above) is compiled by numba (``njit``,
-  cached on disk after the first call); the QPs are the solvers' own.
+  goes back to solve it only if that QP is infeasible
+  (docs/experiments/012-physics-level-assumed-met.md). The levels' linear algebra (SVDs,
+  null spaces, the rows held from above) is compiled by numba (``njit``, cached on disk
+  after the first call); the QPs are the solvers' own. Only the cascades support damped
+  levels (:attr:`Level.damping`).
+* ``"daqp"``: DAQP's native hierarchy (one call, levels marked by break points, every
+  level soft; Arnström, Bemporad and Axehill 2022). No damped levels.
+
+Their accuracy and speed, against an independent brute-force cascade on random
+hierarchies of 3 to 5 levels and on synthetic whole-body-sized ones of 40 variables
+(docs/experiments/010-hqp-back-ends.md):
+
+* ``"cascade:daqp"``, the default and the back-end the controllers use: every solve
+  optimal on both sets, residuals within 1.7e-8 (random) and 2.8e-7 (whole-body size) of
+  the reference's (relative), at two to three times native DAQP's median time and a p99
+  under three times its own median. It reports some degenerate vertices (an unloaded
+  sole: held rows active, no freedom left) as infeasible and skips that level
+  (:attr:`HQPResult.usable`).
+* ``"daqp"``: the fastest and the most accurate (within 1.4e-8 and 9.7e-9, every solve
+  optimal), but it cannot express the controllers' damped torso level.
+* ``"cascade:osqp"``: first-order accurate (within 4.1e-7 and 6.9e-6) and not strict to
+  1e-8; 3 of 300 random solves and 51 of 114 whole-body-sized ones not optimal, and on
+  the latter about 800 times native DAQP's median time.
+* ``"cascade:proxqp"``: first-order accurate and not strict to 1e-8; 18 of 300 random
+  solves and 102 of 114 whole-body-sized ones not optimal, residual errors up to 0.28 and
+  43, and a p99 time nearly two orders of magnitude above its median.
+
+The OSQP and ProxQP cascades also report a held, active constraint as infeasible at
+times, which is, with the damped torso level, why the controllers use the DAQP cascade.
 
 A failed solve never raises: the result carries ``status`` and the best ``x`` found
-(NaN if none).
+(NaN if none). :func:`solve` raises ValueError only on malformed input, an unknown
+back-end, or damped levels given to ``"daqp"``.
 """
 
 from __future__ import annotations
@@ -56,6 +83,7 @@ ROW_TOL = 1e-12  # rows shorter than this are constant: they cannot change the s
 # its tolerance (OSQP, ProxQP): otherwise an active held row makes them report infeasible.
 _MARGIN = {"osqp": 1e-8, "proxqp": 1e-8, "daqp": 0.0}
 _HELD_RETRY = (1e-8, 1e-7)  # held-row margins tried after a level's QP is reported infeasible
+# OSQP's and ProxQP's settings on a level's QP: tolerances well below FIX_TOL.
 _TIGHT = {
     "osqp": {
         "eps_abs": 1e-9,
@@ -74,17 +102,14 @@ _TIGHT = {
         "max_iter": 10000,
     },
 }
-# DAQP on a level's QP. Its semi-proximal iterations act on the Hessian's zero diagonal
-# entries and stop when a step moves x by less than eta_prox / eps_prox (eps_prox 1e-6 by
-# default): 1e-7 first, as far as the physics level's equalities need (tests/test_hqp.py,
-# single-support physics), within 1000 iterations; where that tolerance is below what a
-# level's round-off lets the iterations reach, 1e-6, within 5000 (on 3667 hierarchies
-# captured from the walks, the retries that succeeded took up to 4246 iterations). Then the
-# looser primal tolerances for a false infeasibility (see _qp), within 1000 iterations
-# again: on those hierarchies they succeeded within 175 (in the paper's walks, rarely
-# later: one at 1249, which the outer proximal loop now solves instead), and the 5000
-# they had mostly made the attempts that stop at the limit five times as long (the
-# slowest captured tick's DAQP time 80 -> 58 ms).
+# DAQP on a level's QP, each setting tried in turn until one solves it (see _daqp).
+# Its semi-proximal iterations act on the Hessian's zero diagonal entries and stop when a
+# step moves x by less than eta_prox / eps_prox (eps_prox 1e-6 by default): first 1e-7,
+# as far as the physics level's equalities need; then 1e-6, where a level's round-off
+# keeps the iterations from reaching 1e-7; then, for a false infeasibility at a
+# degenerate vertex (see _qp), the looser primal tolerance, and that with proximal
+# iterations on every variable (a positive eps_prox). Why each gets the iteration limit
+# it has: docs/experiments/014-daqp-retries.md.
 _DAQP_SETTINGS = (
     {"primal_tol": 1e-9, "eta_prox": 1e-13, "iter_limit": 1000},
     {"primal_tol": 1e-9, "eta_prox": 1e-12, "iter_limit": 5000},
@@ -100,7 +125,7 @@ _DAQP_CONVEX_SETTINGS = (
 _DAQP_ITERATION_LIMIT = -4  # DAQP's exit flag
 PROX_RHO = 1e-6  # first proximal weight of the outer loop (relative to unit rows)
 PROX_RHO_MIN = 1e-9  # its smallest
-PROX_ITERATIONS = 30
+PROX_ITERATIONS = 30  # most iterations of the outer loop
 PROX_TOL = 1e-12  # relative step at which the outer loop has converged
 PROX_FLOOR = 1e-7  # relative step below which a step that no longer halves is QP noise
 
@@ -110,6 +135,10 @@ class Level:
     """One priority level: least-squares tasks ``A x = b`` and inequalities on ``C x``.
 
     Any part may be absent. ``lower``/``upper`` may hold ``±inf`` for one-sided rows.
+    Parts are converted to float arrays; ``A`` is (m, n) with ``b`` of m entries, ``C`` is
+    (p, n) with ``lower`` and ``upper`` of p entries each (either may be absent: no bound
+    on that side). Construction raises ValueError on any other shape, on ``A`` without
+    ``b`` (or the reverse), and on bounds without ``C``.
 
     ``damping`` λ (in the units of the normalised rows, 0 by default) makes the level a
     damped least-squares problem, ``‖A x - b‖² + λ² ‖x - x*‖²`` over the freedom the
@@ -541,7 +570,8 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
 
     DAQP is called directly (the QPs are small and many: qpsolvers' conversions cost
     as much as DAQP's own solve here), with its own proximal iterations on P's zero
-    diagonal entries; the proximal tolerance first, then, at a degenerate vertex (more
+    diagonal entries and the settings of ``_DAQP_SETTINGS`` in turn: the proximal
+    tolerance first, then, at a degenerate vertex (more
     active rows than free variables) where the held rows' accumulated round-off can
     exceed the tight primal tolerance, looser, then with proximal iterations on every
     variable. On the rare level where none of these converges (a flat, degenerate
@@ -646,7 +676,11 @@ def _solve_cascade(
     not, the cascade goes back to the level and solves its QP. The physics level, whose
     inequalities (torque and joint limits, friction) can nearly always all hold, then
     costs no QP of its own: its QP has all the variables plus one violation per row,
-    and a Hessian zero on its whole freedom, where DAQP's proximal iterations are slow.
+    and a Hessian zero on its whole freedom, where DAQP's proximal iterations are slow
+    (docs/experiments/012-physics-level-assumed-met.md).
+
+    Returns ``(x, status)``: ``"optimal"``, ``"cascade:<solver> skipped level k, ..."``
+    or ``"cascade:<solver> failed at level 0"`` (with the x reached so far).
     """
     dampings = np.asarray(dampings, dtype=float)
     x, Z = np.zeros(n), np.eye(n)
@@ -706,16 +740,24 @@ def _solve_cascade(
     return x, "optimal"
 
 
-def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
+def solve(levels: list[Level], solver: str = "cascade:daqp") -> HQPResult:
     """Solve the hierarchy ``levels`` (highest priority first).
 
     Args:
-        levels: at least one level; all matrices have the same number of columns.
-        solver: one of :data:`SOLVERS`.
+        levels: at least one level; all matrices have the same number of columns (the
+            variables ``x``, in whatever units the caller chose: rows are normalised).
+        solver: one of :data:`SOLVERS`; by default the DAQP cascade, the back-end the
+            controllers use (module docstring).
 
     Returns:
-        The solution, per-level residuals, status and solve time. Never raises on an
-        infeasible or failed solve; raises ValueError only on malformed input.
+        The solution, per-level residuals (in the rows' own units), status, solve time
+        (wall, s) and each level's active inequality rows. A solver that raises or finds
+        no solution gives a status saying so and ``x`` NaN (or the cascade's last point).
+
+    Raises:
+        ValueError: an unknown ``solver``; no level, or none with a matrix; matrices
+            whose column counts differ; non-finite A, b or C, or NaN bounds; a damped
+            level given to ``"daqp"``. (A :class:`Level` checks its own shapes.)
     """
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; expected one of {list(SOLVERS)}")

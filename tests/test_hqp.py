@@ -569,8 +569,8 @@ def test_cascade_skips_a_level_its_qp_calls_infeasible(monkeypatch: pytest.Monke
     assert result.status == "cascade:daqp skipped level 1"
     assert result.usable and not result.ok
     np.testing.assert_allclose(result.x, [0.0, 3.0, 0.0], atol=1e-12)
-    failed = hqp.solve([Level(C=np.array([[1.0, 0.0, 0.0]]), lower=[1.0], upper=[2.0])] * 2)
-    assert failed.ok  # native DAQP, untouched by the patch
+    native = [Level(C=np.array([[1.0, 0.0, 0.0]]), lower=[1.0], upper=[2.0])] * 2
+    assert hqp.solve(native, "daqp").ok  # native DAQP, untouched by the patch
 
 
 def test_cascade_meets_a_feasible_single_support_physics_level() -> None:
