@@ -19,7 +19,7 @@ Package map:
 * :mod:`coex_ctrl.dynamics`: NE and MNE (Tables III and IV), M, C, G and ``A_G``.
 * :mod:`coex_ctrl.contacts`: flat-foot contacts, friction pyramids and force ramps.
 * :mod:`coex_ctrl.hqp`: the strict hierarchical QP and its back-ends.
-* :mod:`coex_ctrl.tasks`: the tasks' equality rows (frame pose, CoM, momentum, posture).
+* :mod:`coex_ctrl.tasks`: the tasks' rows (frame pose, CoM, momentum rate, posture, forces).
 * :mod:`coex_ctrl.wbc`: the whole-body QP: physics at level 0, the tasks below, torques.
 * :mod:`coex_ctrl.gains`: the stack's gains, shared by the balance and walking controllers.
 * :mod:`coex_ctrl.controller`: the balance controller (standing, double support).
