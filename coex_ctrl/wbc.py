@@ -4,9 +4,10 @@ Decision variables ``x = [v̇ (nv); f / F_u (12 per active contact)]``: the gene
 acceleration and the four corner forces of each sole in contact (world axes), in units
 of ``F_u = FORCE_UNIT`` = 1 kN so that the tasks' damping acts on accelerations rather
 than on forces of hundreds of newtons (the rows are normalised, so the unit changes
-nothing else). With
-``M`` (joint armature included), ``h = C(q, v) v + G(q)`` from the MNE (Table IV) and the
-contact Jacobians of Table I, level 0 holds the physics:
+nothing else). ``v̇`` follows the generalized velocity's convention (base linear and
+angular acceleration in the base frame, then the joints; :mod:`coex_ctrl.kinematics`).
+With ``M`` (joint armature included), ``h = C(q, v) v + G(q)`` from the MNE (Table IV)
+and the contact Jacobians of Table I, level 0 holds the physics:
 
 * floating-base rows of the equations of motion, ``M_b v̇ + h_b = J_c,bᵀ f`` (6 rows);
 * stance soles do not accelerate: ``J_s v̇ = -J̇_s v - K J_s v`` (6 rows per sole,
@@ -53,7 +54,11 @@ FORCE_UNIT = 1000.0  # N per unit of a force variable
 
 
 class Task(Protocol):
-    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]: ...
+    """Anything that gives equality rows on ``x`` (:mod:`coex_ctrl.tasks`)."""
+
+    def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)``: rows ``A x = b``, ``A`` with ``nv + ctx.n_forces`` columns."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -78,14 +83,16 @@ class WBCResult:
     """One solve of the whole-body QP.
 
     Attributes:
-        tau: (nv - 6,) joint torques, N m.
-        vdot: (nv,) generalized acceleration.
+        tau: (nv - 6,) joint torques, N m (apply them only if ``hqp.usable``).
+        vdot: (nv,) generalized acceleration (base part in the base frame,
+            [linear; angular]), m/s^2 and rad/s^2.
         forces: sole frame name -> (4, 3) corner forces, N, world axes.
         hqp: the hierarchy's result (status, per-level residuals, active rows).
         level_names: the name of each level, as in ``hqp.residuals``.
         timings: seconds spent in "model" (kinematics and dynamics), "build", "solve".
         kin: the kinematics of the tick (reused by callers for diagnostics).
-        h: (nv,) ``C v + G``.
+        h: (nv,) ``C v + G``, generalized forces (base part: base-frame
+            [force; torque]), N and N m.
     """
 
     tau: np.ndarray
@@ -111,7 +118,7 @@ def consistent_rhs(J: np.ndarray, b: np.ndarray, rank_tol: float = hqp.RANK_TOL)
     accelerations.
     """
     # The left singular vectors of J are the eigenvectors of J Jᵀ (eigenvalues s², in
-    # ascending order): the same range, for a third of an SVD's time on 11 x 38 rows.
+    # ascending order): the same range, for less than an SVD of these wide rows costs.
     s2, U = np.linalg.eigh(J @ J.T)
     U = np.ascontiguousarray(U[:, s2 > rank_tol**2 * s2[-1]])
     return U @ (U.T @ b)
@@ -201,13 +208,17 @@ class WholeBodyQP:
         model: the controller's robot model.
         contacts: sole frame name -> contact; those with weight > 0 enter the problem.
         frames: task frames whose kinematics the tasks need (sole frames are added).
-        solver: an :data:`coex_ctrl.hqp.SOLVERS` back-end.
+        solver: an :data:`coex_ctrl.hqp.SOLVERS` back-end (a cascade if a level is
+            damped).
         joint_limit_horizon: T of the joint-limit acceleration bounds, s.
         with_centroidal: compute ``A_G`` and ``Ȧ_G v`` for momentum tasks.
         sole_damping: ``K`` of the stance rows ``J_s v̇ = -J̇_s v - K J_s v``, 1/s: a sole
             that lands still moving is brought to rest rather than kept sliding.
         sole_spacing_slack: leave the sideways distance between two fully loaded held
             soles free (:func:`stance_rows`).
+
+    Raises:
+        ValueError: an unknown ``solver``, or a contact or task frame the model lacks.
     """
 
     def __init__(
@@ -294,8 +305,11 @@ class WholeBodyQP:
         Args:
             kin: the tick's kinematics of ``self.frames`` if the caller has it already.
 
-        Returns the torques and the solution; on a failed solve ``hqp.status`` says why
-        and ``tau`` is NaN (the controller decides what to send instead).
+        Returns the torques and the solution; on a failed solve ``hqp.status`` says why,
+        ``hqp.usable`` is False and ``tau`` is not to be applied (NaN when the solver
+        returned nothing; the controller decides what to send instead). Raises
+        ValueError on a malformed state (:func:`coex_ctrl.kinematics.compute`) and on a
+        damped level with the ``"daqp"`` back-end.
         """
         t0 = time.perf_counter()
         model = self.model
