@@ -209,7 +209,7 @@ class WholeBodyQP:
         contacts: sole frame name -> contact; those with weight > 0 enter the problem.
         frames: task frames whose kinematics the tasks need (sole frames are added).
         solver: an :data:`coex_ctrl.hqp.SOLVERS` back-end (a cascade if a level is
-            damped).
+            damped); by default the DAQP cascade, as :func:`coex_ctrl.hqp.solve`'s.
         joint_limit_horizon: T of the joint-limit acceleration bounds, s.
         with_centroidal: compute ``A_G`` and ``Ȧ_G v`` for momentum tasks.
         sole_damping: ``K`` of the stance rows ``J_s v̇ = -J̇_s v - K J_s v``, 1/s: a sole
@@ -226,7 +226,7 @@ class WholeBodyQP:
         model: RobotModel,
         contacts: dict[str, FlatFootContact],
         frames: tuple[str, ...] = ("torso",),
-        solver: str = "daqp",
+        solver: str = "cascade:daqp",
         joint_limit_horizon: float = 0.1,
         with_centroidal: bool = False,
         sole_damping: float = 0.0,
