@@ -14,6 +14,9 @@ of every result are ``J_0ᵀ f_0``, the same rule as ``τ_i = s_iᵀ f_i`` for a
 The recursions a control tick runs (the forward pass, the sums towards the base, the
 MNE's products, M and A_G) are compiled by numba (``njit``, cached on disk after the first
 call) and take the model's arrays; the public functions check their input and call them.
+They raise ValueError on a ``q`` or ``v`` of the wrong size, with a non-finite entry or a
+zero base quaternion (:meth:`RobotModel.check_q`), and on an external wrench on an
+unknown frame.
 """
 
 from __future__ import annotations
@@ -148,6 +151,7 @@ def _composite(parent: np.ndarray, Xup: np.ndarray, inertia: np.ndarray) -> np.n
 
 
 def _composite_inertias(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+    """(n, 6, 6) composite inertias of every subtree, link coordinates (Table III)."""
     return _composite(model.parent, fw.Xup, model.inertia)
 
 
@@ -186,6 +190,7 @@ def mass_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def _mass_matrix(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+    """:func:`mass_matrix` on a forward pass."""
     return _kinetic_energy_matrix(model.inertia, fw.J, model.armature)
 
 
@@ -270,7 +275,7 @@ def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
     ``v_i ×* I_i v_i + I_i J̇_i v`` is written as ``M_1,i v`` with
     ``M_1,i = (v_i ×*) I_i J_i + I_i J̇_i`` (line 10). It is linear in ``v`` and
     ``C v`` is exact, but it is not the Christoffel-symbol ``C``: ``Ṁ - 2C`` is not
-    skew-symmetric (the tests check both facts).
+    skew-symmetric (tests/test_dynamics.py checks both facts).
 
     The composite inertias of lines 15 and 19 serve Table III's base-acceleration solve;
     ``C`` and ``G`` do not need them, so they are not formed here.
@@ -317,6 +322,7 @@ def _velocity_product_matrices(
 
 
 def _gravity(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
+    """:func:`generalized_gravity` on a forward pass."""
     return _gravity_terms(model.parent, model.inertia, fw.Xup, fw.S, fw.J, fw.g)
 
 
@@ -382,7 +388,7 @@ def _velocity_products(
             # Line 8: a_i = ^iX_λ a_λ + s_i q̈_i + v_i × s_i q̇_i.
             a[i] = fw.Xup[i] @ a[model.parent[i]] + s * qdd[k] + crm(fw.vel[i]) @ s * v[k]
         Iv = model.inertia[i] @ fw.vel[i]
-        f[i] = model.inertia[i] @ a[i] + crf(fw.vel[i]) @ Iv  # line 9 (λ_e added later)
+        f[i] = model.inertia[i] @ a[i] + crf(fw.vel[i]) @ Iv  # line 9; the caller subtracts λ_e
     return f
 
 
@@ -497,6 +503,10 @@ def _centroidal_momentum(
     q: np.ndarray,
     v: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`centroidal_map` on the forward pass's arrays: the link momenta ``I_i J_i`` and
+    rates ``v_i ×* I_i v_i + I_i J̇_i v`` summed to the base (Featherstone force vectors
+    about the base origin, base coordinates), then moved to world axes about the CoM and
+    reordered ``[linear; angular]``."""
     n = len(parent)
     link_momenta = np.empty_like(J)
     rate = np.empty((n, 6, 1))
