@@ -41,7 +41,8 @@ class State:
     Attributes:
         t: time, s.
         q: (nq,) configuration (MuJoCo's qpos; base quaternion w x y z).
-        v: (nv,) generalized velocity (base linear and angular velocity in the base frame).
+        v: (nv,) generalized velocity: base linear and angular velocity in the base frame
+            (m/s, rad/s; Pinocchio's free-flyer convention), then joint rates (rad/s).
         feet: sole site name -> :class:`FootSensor`.
         zmp: (3,) measured ZMP (the CoP of all ground contacts) in world coordinates on
             the ground plane, m; NaN when no foot touches the ground.

@@ -32,6 +32,10 @@ class JointPDController:
         kp: proportional gain, N m/rad (scalar or per joint).
         kd: damping gain, N m s/rad (scalar or per joint).
         feet: sole frame names whose contact sensors decide the gravity distribution.
+
+    Raises:
+        ValueError: ``q_ref`` of the wrong size or not finite, or a foot frame the model
+            lacks.
     """
 
     def __init__(
@@ -53,7 +57,12 @@ class JointPDController:
     def gravity_torques(
         self, q: np.ndarray, in_contact: list[str]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Static joint torques and the foot wrenches ``w`` (6 per foot) that hold ``q``."""
+        """Static joint torques (N m) and the foot wrenches ``w`` that hold ``q``.
+
+        ``w`` stacks the ground's wrench on each foot of ``in_contact``, ``[force;
+        torque]`` in world axes, torque about the sole origin (N, N m): the least-norm
+        wrenches that balance gravity on the base. Empty without contact.
+        """
         G = dynamics.generalized_gravity(self.model, q)
         if not in_contact:
             return G[6:], np.zeros(0)
@@ -63,6 +72,8 @@ class JointPDController:
         return G[6:] - Jc[:, 6:].T @ w, w
 
     def step(self, state: State) -> Command:
+        """The torques for ``state``, with diagnostics ``n_contacts`` and
+        ``posture_error`` (``q - q_ref``, rad)."""
         q, v = state.q, state.v
         in_contact = [name for name in self.feet if state.feet[name].contact]
         tau_g, w = self.gravity_torques(q, in_contact)

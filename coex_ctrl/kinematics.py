@@ -12,7 +12,8 @@ Conventions of the results (Pinocchio's ``LOCAL_WORLD_ALIGNED``):
 * ``J̇ v`` is the frame's classical acceleration when ``v̇ = 0`` (world axes,
   ``[linear; angular]``), so that ``[p̈; ω̇] = J v̇ + J̇ v``;
 * columns follow the generalized velocity ``v = [base linear velocity (base frame), base
-  angular velocity (base frame), joint rates]``.
+  angular velocity (base frame), joint rates]`` (Pinocchio's free-flyer convention);
+* the CoM, its Jacobian (3 x nv) and ``J̇_com v`` are in world axes.
 
 Table I's ``J̇`` matrices are exact only when multiplied by ``v`` (its line 24 drops the
 term ``s(r_i) s(ω_i) J_ω``, which vanishes on ``v`` because ``J_ω v = ω``), so this module
@@ -46,8 +47,8 @@ class Kinematics:
         J: frame name -> (6, nv) world-aligned Jacobian at the origin, [linear; angular].
         Jdot_v: frame name -> (6,) ``J̇ v``, m/s^2 and rad/s^2, [linear; angular].
         com: (3,) centre of mass in world, m.
-        J_com: (3, nv) CoM Jacobian.
-        Jdot_v_com: (3,) ``J̇_com v``, m/s^2.
+        J_com: (3, nv) CoM Jacobian, world axes.
+        Jdot_v_com: (3,) ``J̇_com v``, world axes, m/s^2.
     """
 
     pos: dict[str, np.ndarray]
@@ -203,9 +204,13 @@ def compute(
 
     Args:
         model: the robot.
-        q: (nq,) configuration, MuJoCo's qpos layout (quaternion w x y z).
-        v: (nv,) generalized velocity, base twist in the base frame.
+        q: (nq,) configuration, MuJoCo's qpos layout (quaternion w x y z); the
+            quaternion need not be unit (it is normalised).
+        v: (nv,) generalized velocity, base twist in the base frame, [linear; angular].
         frames: names of the frames to evaluate; ``None`` for all of ``model.frames``.
+
+    Returns:
+        The :class:`Kinematics` of ``frames`` and the CoM (conventions: module docstring).
 
     Raises:
         ValueError: bad shapes, non-finite values, a zero quaternion, an unknown frame.

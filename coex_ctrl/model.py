@@ -128,6 +128,7 @@ class RobotModel:
 
     @property
     def frame_names(self) -> list[str]:
+        """Names of every frame (bodies and sites of the tree)."""
         return list(self.frames)
 
     def q_neutral(self) -> np.ndarray:
