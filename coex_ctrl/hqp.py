@@ -41,9 +41,9 @@ hierarchies of 3 to 5 levels and on synthetic whole-body-sized ones of 40 variab
 * ``"cascade:daqp"``, the default and the back-end the controllers use: every solve
   optimal on both sets, residuals within 1.7e-8 (random) and 2.8e-7 (whole-body size) of
   the reference's (relative), at two to three times native DAQP's median time and a p99
-  under three times its own median. It reports some degenerate vertices (an unloaded
-  sole: held rows active, no freedom left) as infeasible and skips that level
-  (:attr:`HQPResult.usable`).
+  under three times its own median. In closed loop it reports some degenerate vertices
+  (an unloaded sole: held rows active, no freedom left) as infeasible and skips that
+  level (:attr:`HQPResult.usable`).
 * ``"daqp"``: the fastest and the most accurate (within 1.4e-8 and 9.7e-9, every solve
   optimal), but it cannot express the controllers' damped torso level.
 * ``"cascade:osqp"``: first-order accurate (within 4.1e-7 and 6.9e-6) and not strict to
@@ -571,12 +571,12 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
     DAQP is called directly (the QPs are small and many: qpsolvers' conversions cost
     as much as DAQP's own solve here), with its own proximal iterations on P's zero
     diagonal entries and the settings of ``_DAQP_SETTINGS`` in turn: the proximal
-    tolerance first, then, at a degenerate vertex (more
-    active rows than free variables) where the held rows' accumulated round-off can
-    exceed the tight primal tolerance, looser, then with proximal iterations on every
-    variable. On the rare level where none of these converges (a flat, degenerate
-    optimum: DAQP at its iteration limit), the outer proximal loop of
-    :func:`_proximal_qp`. The other solvers through qpsolvers.
+    tolerance first, then, at a degenerate vertex (more active rows than free variables)
+    where the held rows' accumulated round-off can exceed the tight primal tolerance,
+    looser, then with proximal iterations on every variable. On the rare level where
+    none of these converges (a flat, degenerate optimum: DAQP at its iteration limit),
+    the outer proximal loop of :func:`_proximal_qp`. The other solvers through
+    qpsolvers.
     """
     if solver == "daqp":
         y = _daqp(P, q, G, h, _DAQP_SETTINGS)
