@@ -44,8 +44,10 @@ hierarchies of 3 to 5 levels and on synthetic whole-body-sized ones of 40 variab
   under three times its own median. In closed loop it reports some degenerate vertices
   (an unloaded sole: held rows active, no freedom left) as infeasible and skips that
   level (:attr:`HQPResult.usable`).
-* ``"daqp"``: the fastest and the most accurate (within 1.4e-8 and 9.7e-9, every solve
-  optimal), but it cannot express the controllers' damped torso level.
+* ``"daqp"``: on both sets the fastest and the most accurate (within 1.4e-8 and 9.7e-9,
+  every solve optimal); but it cannot express the controllers' damped torso level, and on
+  hierarchies captured from a walk (their damping removed) it was no faster than the
+  DAQP cascade and ended some solves far from a strict hierarchy's solution.
 * ``"cascade:osqp"``: first-order accurate (within 4.1e-7 and 6.9e-6) and not strict to
   1e-8; 3 of 300 random solves and 51 of 114 whole-body-sized ones not optimal, and on
   the latter about 800 times native DAQP's median time.
@@ -53,8 +55,10 @@ hierarchies of 3 to 5 levels and on synthetic whole-body-sized ones of 40 variab
   solves and 102 of 114 whole-body-sized ones not optimal, residual errors up to 0.28 and
   43, and a p99 time nearly two orders of magnitude above its median.
 
-The OSQP and ProxQP cascades also report a held, active constraint as infeasible at
-times, which is, with the damped torso level, why the controllers use the DAQP cascade.
+The controllers use the DAQP cascade for their damped torso level, and because the OSQP
+and ProxQP cascades also report a held, active constraint as infeasible at times. Those
+two stay available, with the accuracy above; they need the ``solvers`` extra
+(qpsolvers, OSQP, ProxSuite).
 
 A failed solve never raises: the result carries ``status`` and the best ``x`` found
 (NaN if none). :func:`solve` raises ValueError only on malformed input, an unknown
