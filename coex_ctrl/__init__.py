@@ -24,7 +24,8 @@ Package map:
 * :mod:`coex_ctrl.gains`: the stack's gains, shared by the balance and walking controllers.
 * :mod:`coex_ctrl.controller`: the balance controller (standing, double support).
 * :mod:`coex_ctrl.walking`: the walking controller (``phases``: the phase machine,
-  ``stack``: from phase and references to levels, ``controller``: the controller).
+  ``references``: ZMP, CoM, CoM height and step adjustment, ``stack``: from phase and
+  references to levels, ``controller``: the tick).
 * :mod:`coex_ctrl.gait`: footsteps, ZMP reference, CoM preview, CoM height, swing paths.
 * :mod:`coex_ctrl.feedback`: the locomotion feedback: ZIF, BAC and CMC.
 * :mod:`coex_ctrl.joint_pd`: a baseline joint PD with gravity compensation.
