@@ -8,7 +8,7 @@ machine, preview servo, swing path), feedback (the ZIF, BAC or CMC law), QP buil
 the rest of the controller (task references, contact ramps, diagnostics), the whole tick
 and MuJoCo's ``mj_step``. The ratios are measured in the same run: our kinematics + model
 against Pinocchio computing the same quantities (benchmarks/dynamics.py's set) at the
-ticks' own states on the same tree (models/coex.xml), and the tick against ``mj_step``.
+ticks' own states on the same tree (coex_ctrl/models/coex.xml), and the tick against ``mj_step``.
 Then the scenario runs as ``coex-sim run`` runs it (trace, metrics and ``.rrd``) for
 ``--run-duration`` simulated seconds, and its wall time is printed with where the loop
 spent it (sensors, controller, simulation, recording the trace) and what the metrics
@@ -39,6 +39,7 @@ import pinocchio as pin
 from numba.core.registry import CPUDispatcher
 
 from coex_ctrl.hqp import SOLVERS
+from coex_ctrl.models import EXO_XML
 from sim import experiment
 from sim.scenario import Scenario, ScenarioError, load_scenario
 from sim.sensors import Sensors
@@ -139,8 +140,8 @@ def timed_compiled_calls():
 
 
 def pinocchio_times(states: list) -> np.ndarray:
-    """Pinocchio's time (s) for the dynamics set at each state (models/coex.xml's tree)."""
-    path = str(ROOT / "models" / "coex.xml")
+    """Pinocchio's time (s) for the dynamics set at each state (coex.xml's tree)."""
+    path = str(EXO_XML)
     pm = pin.buildModelFromMJCF(path)
     pd = pm.createData()
     fids = [pm.getFrameId(name, pin.OP_FRAME) for name in dynamics_bench.FRAMES]

@@ -6,23 +6,22 @@ mass matrix M, the MNE's C and G, and the centroidal map A_G with Ȧ_G v. Pinocc
 computes the same set through its Python API. Medians and 99th percentiles over many
 random states, and the ratio ours / Pinocchio, which is what holds on a noisy machine.
 
-Usage: python benchmarks/dynamics.py [--model models/coex.xml] [--samples 2000]
+Usage: python benchmarks/dynamics.py [--model coex_ctrl/models/coex.xml] [--samples 2000]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from coex_ctrl import dynamics, kinematics
 from coex_ctrl.model import RobotModel
+from coex_ctrl.models import EXO_XML
 
 FRAMES = ["l_sole", "r_sole", "torso"]
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def ours(model: RobotModel, q: np.ndarray, v: np.ndarray) -> None:
@@ -62,7 +61,7 @@ def time_calls(fn, states, repeats: int = 1) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", default=str(ROOT / "models" / "coex.xml"))
+    parser.add_argument("--model", default=str(EXO_XML))
     parser.add_argument("--samples", type=int, default=2000)
     args = parser.parse_args()
 

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coex_ctrl.wearer import study_wearers
 from sim.campaign import load_results, parse_campaign, run_campaign
-from sim.subjects import study_wearers
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 WALKS = {"free": "paper_free", "push": "paper_push"}

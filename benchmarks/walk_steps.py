@@ -24,9 +24,9 @@ import numpy as np
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import PHASES, WalkingConfig, WalkingController
+from coex_ctrl.wearer import coupled_spec, nominal_wearer, study_wearer
 from sim.disturbances import PAPER_PUSHES
 from sim.runner import RunConfig, run
-from sim.subjects import coupled_spec, nominal_wearer, study_wearer
 from sim.world import WorldConfig, build_world, standing_pose
 
 

@@ -68,8 +68,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from coex_ctrl.models import MODELS
+from coex_ctrl.wearer import study_wearers
 from sim.scenario import ControllerSection, ScenarioError, parse_scenario, read_toml
-from sim.subjects import study_wearers
 from sim.threshold import (
     Search,
     ThresholdError,
@@ -358,7 +359,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
 def _source_files() -> Iterator[Path]:
     yield from sorted((REPO / "coex_ctrl").rglob("*.py"))
     yield from sorted(p for p in (REPO / "sim").rglob("*.py") if p.name not in _NOT_RUN)
-    yield from sorted(p for p in (REPO / "models").iterdir() if p.is_file())
+    yield from sorted(p for p in MODELS.iterdir() if p.is_file() and p.suffix != ".py")
 
 
 def code_version() -> str:

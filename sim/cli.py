@@ -22,11 +22,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from coex_ctrl.models import EXO_XML
+from coex_ctrl.wearer import nominal_wearer, study_wearers, system_mass, write_coupled_mjcf
 from sim.scenario import ScenarioError, load_scenario
-from sim.subjects import nominal_wearer, study_wearers, system_mass, write_coupled_mjcf
 from sim.validate import validate
-
-MODELS = Path(__file__).resolve().parent.parent / "models"
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -196,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(run=_wearers)
 
     p = sub.add_parser("validate", help="check kinematics and dynamics against MuJoCo")
-    p.add_argument("--model", type=Path, default=MODELS / "coex.xml", help="MJCF file")
+    p.add_argument("--model", type=Path, default=EXO_XML, help="MJCF file")
     p.add_argument("--states", type=int, default=200, help="number of random states")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tol", type=float, default=1e-9, help="largest relative error allowed")

@@ -18,12 +18,12 @@ from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import WalkingConfig, WalkingController
+from coex_ctrl.wearer import Wearer, coupled_spec, nominal_wearer, study_wearer
 from sim.log import write_rrd
 from sim.metrics import compute_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
 from sim.scenario import Scenario
 from sim.sensors import SensorConfig
-from sim.subjects import Wearer, coupled_spec, nominal_wearer, study_wearer
 from sim.world import World, WorldConfig, build_world, standing_pose
 
 __all__ = ["Outputs", "build_controller", "resolve_wearer", "run_scenario", "simulate_scenario"]

@@ -10,7 +10,7 @@ Example (``scenarios/stand.toml``)::
 
     name = "stand"
     duration = 10.0          # s
-    wearer = 2               # a study wearer id (models/wearers.toml), or "nominal"
+    wearer = 2               # a study wearer id (coex_ctrl/models/wearers.toml), or "nominal"
 
     [controller]
     name = "pd"
@@ -301,7 +301,7 @@ def _check_references(s: Scenario) -> None:
         raise ScenarioError(
             f"uncertainty.upper_body_shift: expected each component within 0.2 m, got {shift}"
         )
-    from sim.subjects import study_wearers
+    from coex_ctrl.wearer import study_wearers
 
     ids = sorted(study_wearers())
     for key, value in (

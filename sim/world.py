@@ -1,10 +1,11 @@
 """The MuJoCo world: the exo with its wearer, on a floor, and a standing pose to start from.
 
-:func:`build_world` loads ``models/scene.xml`` through :func:`sim.subjects.coupled_spec`.
-The scene includes ``coex.xml``, so one spec holds the exo (adjusted to the wearer), the
-wearer's segments and the scene (floor, light, visual settings, ``<option>``:
-``implicitfast``, elliptic cones, impratio 10); nothing of the scene is restated here, and
-the configured timestep and floor friction are set on that spec before compiling.
+:func:`build_world` loads ``scene.xml`` (:mod:`coex_ctrl.models`) through
+:func:`coex_ctrl.wearer.coupled_spec`. The scene includes ``coex.xml``, so one spec holds
+the exo (adjusted to the wearer), the wearer's segments and the scene (floor, light,
+visual settings, ``<option>``: ``implicitfast``, elliptic cones, impratio 10); nothing of
+the scene is restated here, and the configured timestep and floor friction are set on
+that spec before compiling.
 
 Frames and units: world z up, x forward, y left, floor at z = 0; SI units, radians.
 """
@@ -19,11 +20,11 @@ from scipy.optimize import brentq
 
 from coex_ctrl import kinematics
 from coex_ctrl.model import RobotModel
-from sim.subjects import MODELS, SIDES, Wearer, coupled_spec
+from coex_ctrl.models import SCENE_XML
+from coex_ctrl.wearer import SIDES, Wearer, coupled_spec
 
-__all__ = ["SCENE_XML", "SOLE_SITES", "World", "WorldConfig", "build_world", "standing_pose"]
+__all__ = ["SOLE_SITES", "World", "WorldConfig", "build_world", "standing_pose"]
 
-SCENE_XML = MODELS / "scene.xml"
 SOLE_SITES = ("l_sole", "r_sole")
 FRICTION_RANGE = (0.05, 3.0)
 TIMESTEP_RANGE = (1e-4, 5e-3)  # s
@@ -101,8 +102,8 @@ def build_world(
     config: WorldConfig = WorldConfig(),
     upper_body_shift: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> World:
-    """The exo with ``wearer`` on the floor of ``models/scene.xml`` (the wearer's upper
-    body moved by ``upper_body_shift``, m, pelvis axes: :func:`sim.subjects.coupled_spec`).
+    """The exo with ``wearer`` on the floor of ``scene.xml`` (the wearer's upper body
+    moved by ``upper_body_shift``, m, pelvis axes: :func:`coex_ctrl.wearer.coupled_spec`).
 
     The friction is set on the floor *and* on both foot geoms: the feet have
     ``priority="1"`` in ``coex.xml``, so a foot-floor contact takes the foot's friction.
@@ -141,7 +142,7 @@ def standing_pose(robot: RobotModel, knee: float = 0.10) -> np.ndarray:
     Both legs take the same angles: hip A/A 0, knee flexed by ``knee``, hip F/E ``θ`` and
     ankle ``-(θ + knee)``. All three sagittal joints turn about +y, so a foot's pitch is
     hip F/E + knee + ankle (hip extension, knee flexion and plantarflexion positive,
-    models/README.md) and this sum being 0 keeps the feet flat. ``θ`` is the root
+    docs/model.md) and this sum being 0 keeps the feet flat. ``θ`` is the root
     (``brentq`` in ±0.5 rad) of ``com_x - sole_midpoint_x`` with the whole-system CoM of
     ``kinematics.compute``. The pelvis is upright (identity quaternion) and placed so the
     sole centres are at (0, ±0.088, 0): soles flat on the floor, feet side by side.

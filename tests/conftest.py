@@ -2,7 +2,7 @@
 
 ``case`` is parametrised over the two models every comparison runs on:
 
-- ``coex``: ``models/coex.xml`` (the exo: free base + 8 hinges), skipped while absent;
+- ``coex``: ``coex_ctrl/models/coex.xml`` (the exo: free base + 8 hinges), skipped while absent;
 - ``random_tree``: :func:`random_tree.random_tree_mjcf` with a fixed seed (hinges and
   slides, offset joints, full inertias, a welded body), written to a temporary file
   because Pinocchio's MJCF reader needs a path.
@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from random_tree import write_random_tree  # noqa: E402
 from reference import Case, MjRef, PinRef, random_state  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-COEX_XML = REPO / "models" / "coex.xml"
+from coex_ctrl.models import EXO_XML as COEX_XML  # noqa: E402
+
 SEED = 20240917  # every random draw of these tests derives from it
 TREE_SEED = 7  # the shape of the random tree
 N_STATES = 200  # random states per model in every loop test

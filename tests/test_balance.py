@@ -16,11 +16,11 @@ from coex_ctrl import hqp
 from coex_ctrl.controller import BalanceController, SafeStopError
 from coex_ctrl.interface import FootSensor, State
 from coex_ctrl.model import RobotModel
+from coex_ctrl.wearer import coupled_spec, nominal_wearer, study_wearers
 from sim import experiment
 from sim.disturbances import Push
 from sim.runner import run
 from sim.scenario import load_scenario
-from sim.subjects import coupled_spec, nominal_wearer, study_wearers
 from sim.world import standing_pose
 
 BALANCE = Path(__file__).resolve().parent.parent / "scenarios" / "balance.toml"

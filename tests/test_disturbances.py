@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
 
+from coex_ctrl.models import EXO_XML as COEX
 from sim.disturbances import PAPER_PUSHES, Push, PushSchedule
-
-COEX = Path(__file__).resolve().parent.parent / "models" / "coex.xml"
 
 
 def _floating_exo() -> tuple[mujoco.MjModel, mujoco.MjData]:

@@ -18,7 +18,7 @@ from coex_ctrl.kinematics import compute
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import TaskContext
 from coex_ctrl.wbc import WholeBodyQP, consistent_rhs
-from sim.subjects import coupled_spec, nominal_wearer
+from coex_ctrl.wearer import coupled_spec, nominal_wearer
 from sim.world import standing_pose
 
 OMEGA = np.sqrt(9.81 / 0.99)

@@ -1,7 +1,7 @@
 """Tests of ``sim.log.write_rrd``: the .rrd is complete and holds what the module docstring says.
 
 The trace is synthetic (:func:`synthetic_trace`): body poses from ``mj_forward`` of a
-swaying ``qpos`` of ``models/scene.xml``, plausible forces, a 0.05 s push. The file is
+swaying ``qpos`` of ``coex_ctrl/models/scene.xml``, plausible forces, a 0.05 s push. The file is
 read back with ``rerun.chunk.RrdReader``; its ``store()`` needs the RRD footer, so a file
 that was not closed fails there.
 """
@@ -19,10 +19,10 @@ import rerun_bindings
 from rerun.chunk import RrdReader
 
 import sim.log
+from coex_ctrl.models import SCENE_XML
 from sim.log import write_rrd
 from sim.trace import FOOT_SITES, Trace
 
-SCENE_XML = Path(__file__).resolve().parents[1] / "models" / "scene.xml"
 RATE_HZ = 100.0
 DURATION = 3.0
 SWING = (1.0, 1.5)  # s: the right foot is off the ground

@@ -1,21 +1,19 @@
-"""The MJCF models: models/coex.xml (the exo alone) and models/scene.xml (exo + floor).
+"""The MJCF models: coex.xml (the exo alone) and scene.xml (exo + floor) of coex_ctrl.models.
 
-These tests hold the numbers documented in models/README.md: if a number changes in the
-XML, change it in the README and here.
+These tests hold the numbers documented in docs/model.md: if a number changes in the
+XML, change it there and here.
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
-COEX = MODELS / "coex.xml"
-SCENE = MODELS / "scene.xml"
+from coex_ctrl.models import EXO_XML as COEX
+from coex_ctrl.models import SCENE_XML as SCENE
 
 JOINTS = [
     "l_hip_aa", "l_hip_fe", "l_knee", "l_ankle",

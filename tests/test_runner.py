@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from coex_ctrl.interface import Command, State
+from coex_ctrl.wearer import study_wearer
 from sim.log import write_rrd
 from sim.metrics import compute_metrics, write_metrics
 from sim.runner import RunConfig, run
-from sim.subjects import study_wearer
 from sim.world import build_world, standing_pose
 
 

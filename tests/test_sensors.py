@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from coex_ctrl.wearer import study_wearer
 from sim.convention import v_from_qvel
 from sim.sensors import SensorConfig, Sensors, foot_contacts, zmp_on_ground
-from sim.subjects import study_wearer
 from sim.world import build_world, standing_pose
 
 

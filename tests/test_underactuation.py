@@ -16,7 +16,7 @@ from coex_ctrl.kinematics import compute
 from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import quat_to_rot, rotation_about, rotation_log
 from coex_ctrl.wbc import stance_rows
-from sim.subjects import coupled_spec, study_wearer
+from coex_ctrl.wearer import coupled_spec, study_wearer
 from sim.world import standing_pose
 
 FEET = ("l_sole", "r_sole")

@@ -7,13 +7,14 @@ from pathlib import Path
 import pytest
 from random_tree import write_random_tree
 
+from coex_ctrl.models import EXO_XML
 from sim.cli import main
 from sim.validate import validate
 
 
 def test_validate_reports_agreement_with_mujoco_on_coex() -> None:
     """M, C v + G and the three site Jacobians of coex.xml agree with MuJoCo to 1e-12."""
-    report = validate(Path(__file__).parent.parent / "models" / "coex.xml", n_states=20)
+    report = validate(EXO_XML, n_states=20)
     assert set(report.errors) == {"M", "C v + G", "J l_sole", "J r_sole", "J torso"}
     assert report.ok(1e-12), report.table()
 

@@ -14,11 +14,11 @@ import pytest
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import PHASES, WalkingConfig, WalkingController
+from coex_ctrl.wearer import coupled_spec, study_wearer
 from sim.disturbances import Push
 from sim.log import write_rrd
 from sim.metrics import EDGE_TOL, zmp_margin
 from sim.runner import RunConfig, run
-from sim.subjects import coupled_spec, study_wearer
 from sim.world import WorldConfig, build_world, standing_pose
 
 GAIT = GaitParameters(step_length=0.08, n_steps=10, first_swing="left")

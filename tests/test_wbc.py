@@ -20,8 +20,8 @@ from coex_ctrl.tasks import (
     TaskContext,
 )
 from coex_ctrl.wbc import FORCE_UNIT
+from coex_ctrl.wearer import coupled_spec, study_wearer
 from sim.convention import qvel_from_v, v_from_qvel
-from sim.subjects import coupled_spec, study_wearer
 from sim.world import standing_pose
 
 

@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.subjects import study_wearer, system_mass
-from sim.world import SCENE_XML, World, WorldConfig, build_world, standing_pose
+from coex_ctrl.models import SCENE_XML
+from coex_ctrl.wearer import study_wearer, system_mass
+from sim.world import World, WorldConfig, build_world, standing_pose
 
 FOOT_Y = 0.088
 

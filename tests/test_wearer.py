@@ -1,7 +1,7 @@
-"""sim.subjects: the study wearers, de Leva segments, the exo adjusted and coupled to a wearer.
+"""coex_ctrl.wearer: the study wearers, de Leva segments, the exo adjusted and coupled to a wearer.
 
 The de Leva fractions below are typed from docs/PROTOCOL.md, independently of
-models/de_leva_male.toml, so a typo in either shows up here.
+coex_ctrl/models/de_leva_male.toml, so a typo in either shows up here.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import pinocchio as pin
 import pytest
 
 from coex_ctrl.model import RobotModel
-from sim.subjects import (
-    EXO_XML,
+from coex_ctrl.models import EXO_XML
+from coex_ctrl.wearer import (
     UPPER_BODY,
     Wearer,
     coupled_spec,

@@ -3,7 +3,7 @@
 
   Nominal exo adjusted for a 1.80 m wearer: lengths of PROTOCOL.md (195 cm wearer)
   times s = 1800/1950, rounded to 0.1 mm. Foot hardware is not scaled.
-  Every number below is listed, with its source or the reasoning behind it, in README.md.
+  Every number below is listed, with its source or the reasoning behind it, in docs/model.md.
 
   Frames: world z up, x forward, y left. Every joint axis is +x or +y of its parent at
   q = 0; positive = right-hand rotation about that axis:

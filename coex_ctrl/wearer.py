@@ -1,11 +1,13 @@
-"""The simulated wearer: de Leva (1996) segments of a (mass, height) wearer, lumped onto the exo.
+"""The wearer's body: de Leva (1996) segments of a (mass, height) wearer, lumped onto the exo.
 
 A :class:`Wearer` is a mass, a stature and a shoulder breadth. :func:`segments` scales de
-Leva's male Table 4 (``models/de_leva_male.toml``) to it; :func:`coupled_spec` adjusts the
-exo of ``models/coex.xml`` to the wearer's stature and welds the segments onto the exo
-links as jointless bodies, so the coupled model keeps one joint per body and
-``coex_ctrl.model.RobotModel`` and Pinocchio read it like the exo alone. The twelve study
-wearers and the controller's nominal wearer are data (``models/wearers.toml``).
+Leva's male Table 4 (``coex_ctrl/models/de_leva_male.toml``) to it; :func:`coupled_spec`
+adjusts the exo of ``coex_ctrl/models/coex.xml`` to the wearer's stature and welds the
+segments onto the exo links as jointless bodies, so the coupled model keeps one joint per
+body and ``coex_ctrl.model.RobotModel`` and Pinocchio read it like the exo alone. The
+simulator builds its world from it, and a controller its own model of the wearer it was
+told about (:func:`custom_wearer` for one given by mass and height). The twelve study
+wearers and the controller's nominal wearer are data (``coex_ctrl/models/wearers.toml``).
 
 Frames and units. SI units (kg, m, kg m^2). Every wearer body is aligned with the exo body
 it is welded to; at ``qpos0`` all of them are aligned with the world (x forward, y left,
@@ -32,19 +34,21 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from coex_ctrl.models import DE_LEVA_TOML, EXO_XML, WEARERS_TOML
+
 __all__ = [
-    "DE_LEVA_TOML",
+    "BREADTH_RANGE",
     "EXO_HEIGHT",
     "EXO_MASS",
-    "EXO_XML",
-    "MODELS",
+    "HEIGHT_RANGE",
+    "MASS_RANGE",
     "SIDES",
     "UPPER_BODY",
-    "WEARERS_TOML",
     "Placement",
     "Segment",
     "Wearer",
     "coupled_spec",
+    "custom_wearer",
     "nominal_wearer",
     "segments",
     "standing_layout",
@@ -54,13 +58,8 @@ __all__ = [
     "write_coupled_mjcf",
 ]
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
-EXO_XML = MODELS / "coex.xml"
-WEARERS_TOML = MODELS / "wearers.toml"
-DE_LEVA_TOML = MODELS / "de_leva_male.toml"
-
-EXO_MASS = 40.0  # kg, the mass budget of coex.xml (models/README.md)
-EXO_HEIGHT = 1.80  # m, the wearer stature coex.xml is adjusted for (models/README.md)
+EXO_MASS = 40.0  # kg, the mass budget of coex.xml (docs/model.md)
+EXO_HEIGHT = 1.80  # m, the wearer stature coex.xml is adjusted for (docs/model.md)
 MASS_RANGE = (30.0, 200.0)  # kg
 HEIGHT_RANGE = (1.2, 2.2)  # m
 BREADTH_RANGE = (0.25, 0.80)  # m
@@ -173,7 +172,7 @@ def _de_leva_table() -> dict:
 
 
 def study_wearers() -> dict[int, Wearer]:
-    """The twelve wearers of the study, by id (``models/wearers.toml``, PROTOCOL.md)."""
+    """The twelve wearers of the study, by id (``wearers.toml``, PROTOCOL.md)."""
     return {
         int(row["id"]): Wearer(row["mass"], row["height"], row["breadth"], int(row["id"]))
         for row in _wearers_table()["wearer"]
@@ -193,9 +192,25 @@ def study_wearer(id: int) -> Wearer:
 
 
 def nominal_wearer() -> Wearer:
-    """The controller's default wearer, ``[nominal]`` of ``models/wearers.toml`` (no id)."""
+    """The controller's default wearer, ``[nominal]`` of ``wearers.toml`` (no id)."""
     row = _wearers_table()["nominal"]
     return Wearer(row["mass"], row["height"], row["breadth"])
+
+
+def custom_wearer(mass: float, height: float, breadth: float | None = None) -> Wearer:
+    """A wearer given by mass (kg) and stature (m), not one of the study's (no id).
+
+    ``breadth`` (m, the shoulder breadth across the arms) defaults to the nominal wearer's
+    scaled by ``height`` over the nominal stature, as de Leva's segment lengths scale
+    with stature (:func:`segments`).
+
+    Raises:
+        ValueError: a value out of its range, as :class:`Wearer` raises it.
+    """
+    if breadth is None:
+        nominal = nominal_wearer()
+        breadth = nominal.breadth * height / nominal.height
+    return Wearer(float(mass), float(height), float(breadth))
 
 
 def system_mass(w: Wearer) -> float:
@@ -204,7 +219,7 @@ def system_mass(w: Wearer) -> float:
 
 
 def segments(w: Wearer) -> dict[str, Segment]:
-    """de Leva's male segments scaled to ``w``, keyed as in ``models/de_leva_male.toml``.
+    """de Leva's male segments scaled to ``w``, keyed as in ``de_leva_male.toml``.
 
     ``mass = M * fraction``, ``length = L_ref * H / 1.741 m``; arms and legs are listed
     once (one side).
@@ -384,9 +399,9 @@ def coupled_spec(
 ) -> mujoco.MjSpec:
     """The exo adjusted to ``wearer`` with the wearer's segments welded onto it.
 
-    Loads ``exo`` (``models/coex.xml``, or any file that includes it, such as
-    ``models/scene.xml``) and scales the exo's thigh and shank by ``k = H / 1.80 m``
-    (models/README.md, "Geometry and its scaling"), keeping the soles on z = 0 at
+    Loads ``exo`` (``coex.xml``, or any file that includes it, such as ``scene.xml``;
+    :mod:`coex_ctrl.models`) and scales the exo's thigh and shank by ``k = H / 1.80 m``
+    (docs/model.md, "Geometry and its scaling"), keeping the soles on z = 0 at
     ``qpos0``. ``H`` is ``exo_height`` when given (m): the exo as it was adjusted for a
     wearer of that height, carrying ``wearer`` (a controller's model of a nominal wearer
     on the exo it really controls). Then adds jointless bodies, each with an explicit
