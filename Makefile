@@ -1,5 +1,6 @@
 # The two commands of the quick start: `make run` and `make test`.
-# Both create .venv on first use and install the exact versions of constraints.txt.
+# Both create .venv on first use and install the exact versions of constraints.txt:
+# `make run` the simulator (.[sim]), `make test` everything the tests import.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -13,11 +14,11 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(VENV)/.installed-run: pyproject.toml constraints.txt | $(BIN)/python
-	$(PIP) -e .
+	$(PIP) -e '.[sim]'
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml constraints.txt | $(BIN)/python
-	$(PIP) -e '.[test]'
+	$(PIP) -e '.[sim,campaign,solvers,test]'
 	touch $@ $(VENV)/.installed-run
 
 run: $(VENV)/.installed-run

@@ -38,11 +38,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import daqp
 import numpy as np
-import qpsolvers
 from numba import njit
+
+if TYPE_CHECKING:
+    import qpsolvers
 
 __all__ = ["SOLVERS", "HQPResult", "Level", "LevelResidual", "solve"]
 
@@ -380,6 +383,22 @@ def _one_sided(
     return G, h
 
 
+def _qpsolvers():
+    """The ``qpsolvers`` module, imported only by the OSQP and ProxQP cascades.
+
+    Raises:
+        ImportError: it is not installed, naming the extra that installs it.
+    """
+    try:
+        import qpsolvers
+    except ImportError as err:
+        raise ImportError(
+            "the cascade:osqp and cascade:proxqp back-ends need qpsolvers, OSQP and ProxQP: "
+            "pip install coex-ctrl[solvers]"
+        ) from err
+    return qpsolvers
+
+
 def _found(solution: qpsolvers.Solution) -> bool:
     return bool(solution.found) and solution.x is not None and bool(np.all(np.isfinite(solution.x)))
 
@@ -553,6 +572,7 @@ def _qp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, solver: str)
         if y is None and np.any(np.diag(P) == 0.0):
             y = _proximal_qp(P, q, G, h)
         return y
+    qpsolvers = _qpsolvers()
     problem = qpsolvers.Problem(P, q, G if len(h) else None, h if len(h) else None)
     solution = qpsolvers.solve_problem(problem, solver=solver, **_TIGHT[solver])
     return solution.x if _found(solution) else None
@@ -731,6 +751,9 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         raise ValueError(f"level {bad.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
+    errors: tuple[type[Exception], ...] = (ValueError, np.linalg.LinAlgError)
+    if solver in ("cascade:osqp", "cascade:proxqp"):
+        errors += (_qpsolvers().SolverError,)
     t0 = time.perf_counter()
     try:
         unit = _unit_rows(stacked)
@@ -739,7 +762,7 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         else:
             dampings = [level.damping for level in levels]
             x, status = _solve_cascade(unit, dampings, n, solver.split(":", 1)[1])
-    except (ValueError, np.linalg.LinAlgError, qpsolvers.SolverError) as err:
+    except errors as err:
         x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
     elapsed = time.perf_counter() - t0
     eq, ineq, active, counts = _residuals(stacked, x)
