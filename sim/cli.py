@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from coex_ctrl.models import EXO_XML
 from coex_ctrl.wearer import nominal_wearer, study_wearers, system_mass, write_coupled_mjcf
-from sim.scenario import ScenarioError, load_scenario
+from sim.scenario import ScenarioError, load_scenario, parse_wearer, wearer_label
 from sim.validate import validate
 
 
@@ -35,7 +35,7 @@ def _run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         changes = {}
         if args.wearer is not None:
-            changes["wearer"] = args.wearer if args.wearer == "nominal" else int(args.wearer)
+            changes["wearer"] = parse_wearer(args.wearer)
         if args.duration is not None:
             changes["duration"] = args.duration
         if args.controller is not None:
@@ -45,7 +45,8 @@ def _run(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as err:
         print(f"coex-sim run: {err}", file=sys.stderr)
         return 2
-    out = Path(args.log) if args.log else Path("out") / f"{scenario.name}_w{scenario.wearer}"
+    label = wearer_label(scenario.wearer)
+    out = Path(args.log) if args.log else Path("out") / f"{scenario.name}_w{label}"
     bar = tqdm(
         total=round(scenario.duration, 3),
         # The first tick loads the controller's numba kernels from their disk cache, or
@@ -66,17 +67,17 @@ def _run(args: argparse.Namespace) -> int:
         scenario, out, rrd=False if args.no_rrd else None, progress=progress
     )
     bar.close()
-    _summary(metrics, outputs)
+    _summary(metrics, outputs, label)
     if result.outcome.error:
         print(f"controller failed {result.outcome.error}", file=sys.stderr)
     return 1 if result.outcome.fell or result.outcome.error else 0
 
 
-def _summary(metrics: dict, outputs) -> None:
+def _summary(metrics: dict, outputs, wearer: str) -> None:
     o, s = metrics["outcome"], metrics["scores"]
     rows = [
         ("scenario", metrics["info"]["scenario"]),
-        ("wearer", metrics["info"]["wearer"]),
+        ("wearer", wearer),
         ("controller", metrics["info"]["controller"]),
         ("simulated", f"{o['t_end']:.2f} s of {o['duration']:.2f} s"),
         ("fell", f"at {o['t_fall']:.2f} s: {o['fall_reason']}" if o["fell"] else "no"),
@@ -98,13 +99,27 @@ def _fmt(value: float | None, unit: str) -> str:
 
 
 def _wearers(args: argparse.Namespace) -> int:
-    header = f"{'id':>7} {'mass kg':>8} {'height m':>9} {'breadth m':>10} {'system kg':>10}"
+    from sim.experiment import resolve_wearer
+
+    if args.wearer is None:
+        wearers = {str(k): w for k, w in study_wearers().items()} | {"nominal": nominal_wearer()}
+    else:
+        try:
+            spec = parse_wearer(args.wearer)
+            wearers = {wearer_label(spec): resolve_wearer(spec)}
+        except ValueError as err:  # ScenarioError, or no such study wearer
+            print(f"coex-sim wearers: {err}", file=sys.stderr)
+            return 2
+    width = max(7, *(len(label) for label in wearers))
+    header = f"{'id':>{width}} {'mass kg':>8} {'height m':>9} {'breadth m':>10} {'system kg':>10}"
     print(header + ("  mjcf" if args.mjcf else ""))
     if args.mjcf:
         args.mjcf.mkdir(parents=True, exist_ok=True)
-    wearers = {str(k): w for k, w in study_wearers().items()} | {"nominal": nominal_wearer()}
     for label, w in wearers.items():
-        row = f"{label:>7} {w.mass:8.1f} {w.height:9.2f} {w.breadth:10.2f} {system_mass(w):10.1f}"
+        row = (
+            f"{label:>{width}} {w.mass:8.1f} {w.height:9.2f} {w.breadth:10.2f}"
+            f" {system_mass(w):10.1f}"
+        )
         if args.mjcf:
             row += f"  {write_coupled_mjcf(w, args.mjcf / f'coex_wearer_{label}.xml')}"
         print(row)
@@ -174,7 +189,11 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("run", help="run a scenario file (TOML) headless")
     p.add_argument("scenario", type=Path, help="scenario file, e.g. scenarios/stand.toml")
-    p.add_argument("--wearer", help='study wearer id (1-12) or "nominal" (overrides the file)')
+    p.add_argument(
+        "--wearer",
+        help='study wearer id (1-12), "nominal", or mass=KG,height=M[,breadth=M] (overrides '
+        "the file)",
+    )
     p.add_argument(
         "--controller", help="pd, balance, or a walking feedback zif, bac, cmc (overrides the file)"
     )
@@ -189,6 +208,10 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(run=_run)
 
     p = sub.add_parser("wearers", help="list the study wearers and total system masses")
+    p.add_argument(
+        "--wearer",
+        help="list this wearer only: a study id, nominal, or mass=KG,height=M[,breadth=M]",
+    )
     p.add_argument(
         "--mjcf", type=Path, help="also write each coupled exo + wearer model (MJCF) to this folder"
     )

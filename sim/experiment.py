@@ -18,11 +18,11 @@ from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import WalkingConfig, WalkingController
-from coex_ctrl.wearer import Wearer, coupled_spec, nominal_wearer, study_wearer
+from coex_ctrl.wearer import Wearer, coupled_spec, custom_wearer, nominal_wearer, study_wearer
 from sim.log import write_rrd
 from sim.metrics import compute_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
-from sim.scenario import Scenario
+from sim.scenario import Scenario, WearerSection
 from sim.sensors import SensorConfig
 from sim.world import World, WorldConfig, build_world, standing_pose
 
@@ -37,8 +37,11 @@ class Outputs:
     rrd: Path | None
 
 
-def resolve_wearer(spec: str | int, simulated: Wearer | None = None) -> Wearer:
-    """A wearer from a scenario value: a study id, "nominal", or "simulated"."""
+def resolve_wearer(spec: str | int | WearerSection, simulated: Wearer | None = None) -> Wearer:
+    """A wearer from a scenario value: a study id, "nominal", "simulated" or a table of
+    mass, height and breadth."""
+    if isinstance(spec, WearerSection):
+        return custom_wearer(spec.mass, spec.height, spec.breadth)
     if spec == "simulated":
         if simulated is None:
             raise ValueError('"simulated" names the simulated wearer, which is not given here')
@@ -147,13 +150,22 @@ def simulate_scenario(
     result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
     info = {
         "scenario": scenario.name,
-        "wearer": scenario.wearer,
+        "wearer": _wearer_info(scenario.wearer),
         "controller": scenario.controller.name,
-        "controller_model_wearer": scenario.controller.model_wearer,
+        "controller_model_wearer": _wearer_info(scenario.controller.model_wearer),
         "system_mass_kg": world.robot.total_mass,
         "wall_time_s": result.wall_time,
     }
     return result, compute_metrics(result.trace, result.outcome, info), world
+
+
+def _wearer_info(spec: str | int | WearerSection) -> str | int | dict:
+    """A scenario's wearer value for the metrics: as given, or for a table the wearer it
+    makes (mass kg, height m, breadth m: the default breadth filled in)."""
+    if isinstance(spec, WearerSection):
+        w = resolve_wearer(spec)
+        return {"mass": w.mass, "height": w.height, "breadth": w.breadth}
+    return spec
 
 
 def run_scenario(

@@ -16,6 +16,11 @@ Example (``scenarios/stand.toml``)::
     name = "pd"
     model_wearer = "nominal" # the controller's own model: "simulated", "nominal" or an id
 
+A wearer who is not one of the study's is an inline table, for ``wearer`` and for
+``controller.model_wearer``: ``wearer = { mass = 110.0, height = 1.95 }`` (kg, m), with an
+optional ``breadth`` (m; by default the nominal wearer's scaled by height,
+:func:`coex_ctrl.wearer.custom_wearer`).
+
     [log]
     rrd = true
     rate_hz = 100.0
@@ -32,9 +37,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from coex_ctrl.wearer import BREADTH_RANGE, HEIGHT_RANGE, MASS_RANGE, study_wearers
 from sim.disturbances import PAPER_PUSHES, Push
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "WearerSection",
+    "load_scenario",
+    "parse_scenario",
+    "parse_wearer",
+    "wearer_label",
+]
 
 
 class ScenarioError(ValueError):
@@ -50,14 +64,30 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
 
 
 @dataclass(frozen=True)
+class WearerSection:
+    """A wearer given by size, not one of the study's (:func:`coex_ctrl.wearer.custom_wearer`)."""
+
+    mass: float = _f(dataclasses.MISSING, "body mass", *MASS_RANGE, unit="kg")
+    height: float = _f(dataclasses.MISSING, "stature", *HEIGHT_RANGE, unit="m")
+    breadth: float | None = _f(
+        None,
+        "shoulder breadth across the arms (default: the nominal wearer's, scaled by height)",
+        *BREADTH_RANGE,
+        unit="m",
+    )
+
+
+@dataclass(frozen=True)
 class ControllerSection:
     name: str = _f(
         "pd",
         'controller: "pd", "balance", or a walking feedback "zif", "bac", "cmc"',
         choices=("pd", "balance", "zif", "bac", "cmc"),
     )
-    model_wearer: str | int = _f(
-        "simulated", 'wearer of the controller\'s model: "simulated", "nominal" or a study id'
+    model_wearer: str | int | WearerSection = _f(
+        "simulated",
+        'wearer of the controller\'s model: "simulated", "nominal", a study id or a table'
+        " { mass, height, breadth }",
     )
     kp: float = _f(3000.0, "pd: joint stiffness, N m/rad", 0.0, 1e5)
     kd: float = _f(100.0, "pd: joint damping, N m s/rad", 0.0, 1e4)
@@ -185,7 +215,9 @@ class Scenario:
     name: str = _f("", "scenario name (default: the file name)")
     description: str = _f("", "free text")
     duration: float = _f(10.0, "simulated time, s", 0.01, 3600.0)
-    wearer: str | int = _f(2, 'study wearer id or "nominal"')
+    wearer: str | int | WearerSection = _f(
+        2, 'study wearer id, "nominal" or a table { mass, height, breadth }'
+    )
     fall_height: float = _f(0.5, "a fall when the pelvis drops below, m", 0.0, 2.0)
     push_schedule: str = _f("none", "ready-made pushes", choices=("none", "paper"))
     controller: ControllerSection = field(default_factory=ControllerSection)
@@ -216,7 +248,7 @@ class Scenario:
 
 def _type_name(tp: Any) -> str:
     if typing.get_origin(tp) in (types.UnionType, typing.Union):
-        return " or ".join(_type_name(t) for t in typing.get_args(tp))
+        return " or ".join(_type_name(t) for t in typing.get_args(tp) if t is not types.NoneType)
     if typing.get_origin(tp) is list:
         return f"a list of {_type_name(typing.get_args(tp)[0])}"
     return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(
@@ -235,6 +267,8 @@ def _check_scalar(tp: Any, value: Any) -> bool:
         )
     if tp is str:
         return isinstance(value, str)
+    if tp is types.NoneType:  # an optional key left out (a parsed scenario written back)
+        return value is None
     return False
 
 
@@ -252,6 +286,9 @@ def _convert(tp: Any, value: Any, key: str, meta: dict) -> Any:
             raise ScenarioError(f"{key}: expected {meta['length']} values, got {len(value)}")
         return [_convert(item, v, f"{key}[{k}]", {}) for k, v in enumerate(value)]
     options = typing.get_args(tp) if origin in (types.UnionType, typing.Union) else (tp,)
+    table = next((t for t in options if dataclasses.is_dataclass(t)), None)
+    if table is not None and isinstance(value, dict):
+        return _build(table, value, key)
     if not any(_check_scalar(t, value) for t in options):
         raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
     lo, hi = meta.get("min"), meta.get("max")
@@ -260,10 +297,11 @@ def _convert(tp: Any, value: Any, key: str, meta: dict) -> Any:
         and not isinstance(value, bool)
         and ((lo is not None and value < lo) or (hi is not None and value > hi))
     ):
-        raise ScenarioError(f"{key}: expected a value in [{lo:g}, {hi:g}], got {value!r}")
+        unit = f" {meta['unit']}" if meta.get("unit") else ""
+        raise ScenarioError(f"{key}: expected a value in [{lo:g}, {hi:g}]{unit}, got {value!r}")
     if meta.get("choices") and value not in meta["choices"]:
         raise ScenarioError(f"{key}: expected one of {list(meta['choices'])}, got {value!r}")
-    return float(value) if tp is float else value
+    return float(value) if float in options and isinstance(value, int) else value
 
 
 def _build(cls: type, data: dict, where: str) -> Any:
@@ -272,6 +310,15 @@ def _build(cls: type, data: dict, where: str) -> Any:
     if unknown:
         key = unknown[0] if cls is Scenario else f"{where}.{unknown[0]}"
         raise ScenarioError(f"unknown key {key!r}; expected one of {sorted(fields)}")
+    missing = [
+        name
+        for name, f in fields.items()
+        if name not in data
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ScenarioError(f"{where}: missing key {missing[0]!r}")
     hints = typing.get_type_hints(cls)
     values = {}
     for name, value in data.items():
@@ -301,8 +348,6 @@ def _check_references(s: Scenario) -> None:
         raise ScenarioError(
             f"uncertainty.upper_body_shift: expected each component within 0.2 m, got {shift}"
         )
-    from coex_ctrl.wearer import study_wearers
-
     ids = sorted(study_wearers())
     for key, value in (
         ("wearer", s.wearer),
@@ -315,6 +360,41 @@ def _check_references(s: Scenario) -> None:
             )
         if isinstance(value, int) and value not in ids:
             raise ScenarioError(f"{key}: unknown wearer {value}; the study wearers are {ids}")
+
+
+def parse_wearer(text: str) -> str | int | WearerSection:
+    """A wearer as the command line gives it: a study id, a word such as ``nominal``, or
+    ``mass=KG,height=M[,breadth=M]``, checked as the scenario's ``wearer`` table.
+
+    Raises:
+        ScenarioError: a malformed table or a value out of range, one line naming
+            ``wearer`` or ``wearer.<key>``. An id or a word is checked where it is used
+            (:func:`parse_scenario`).
+    """
+    text = text.strip()
+    if "=" not in text:
+        return int(text) if text.isdigit() else text
+    data: dict[str, float] = {}
+    for item in text.split(","):
+        key, sep, value = (part.strip() for part in item.partition("="))
+        if not sep or not key:
+            raise ScenarioError(f"wearer: expected mass=KG,height=M[,breadth=M], got {text!r}")
+        if key in data:
+            raise ScenarioError(f"wearer.{key}: given twice in {text!r}")
+        try:
+            data[key] = float(value)
+        except ValueError:
+            raise ScenarioError(f"wearer.{key}: expected a number, got {value!r}") from None
+    return _build(WearerSection, data, "wearer")
+
+
+def wearer_label(wearer: str | int | WearerSection) -> str:
+    """A short name of a scenario's wearer for file names and tables: the study id,
+    ``nominal``, or mass and height (and breadth if given), e.g. ``110kg_1.95m``."""
+    if not isinstance(wearer, WearerSection):
+        return str(wearer)
+    label = f"{wearer.mass:g}kg_{wearer.height:g}m"
+    return label if wearer.breadth is None else f"{label}_{wearer.breadth:g}m"
 
 
 def parse_scenario(data: dict, name: str = "scenario") -> Scenario:

@@ -9,7 +9,14 @@ from pathlib import Path
 import pytest
 
 from sim.cli import main
-from sim.scenario import ScenarioError, load_scenario, parse_scenario
+from sim.scenario import (
+    ScenarioError,
+    WearerSection,
+    load_scenario,
+    parse_scenario,
+    parse_wearer,
+    wearer_label,
+)
 
 SCENARIOS = sorted(
     p
@@ -41,6 +48,13 @@ BAD = {
     "negative duration": ("duration = -1.0\n", "duration"),
     "unknown wearer": ("wearer = 99\n", "wearer"),
     "wearer word": ('wearer = "tall"\n', "wearer"),
+    "negative wearer mass": ("wearer = { mass = -5.0, height = 1.95 }\n", "wearer.mass"),
+    "wearer without height": ("wearer = { mass = 80.0 }\n", "wearer"),
+    "unknown wearer key": ("wearer = { mass = 80.0, height = 1.8, age = 30 }\n", "wearer.age"),
+    "model wearer too tall": (
+        "[controller]\nmodel_wearer = { mass = 80.0, height = 2.5 }\n",
+        "controller.model_wearer.height",
+    ),
     "bool for a number": ("[world]\nfloor_friction = true\n", "world.floor_friction"),
     "unknown controller": ('[controller]\nname = "magic"\n', "controller.name"),
     "push force length": ("[[pushes]]\nforce = [1, 2]\n", "pushes[0].force"),
@@ -82,6 +96,59 @@ def test_bad_command_line_override_exits_2(tmp_path: Path) -> None:
         assert (
             main(["run", str(SCENARIOS[0]), "--wearer", wearer, "--log", str(tmp_path / "o")]) == 2
         )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_custom_wearer_parses_for_the_simulated_and_the_models_wearer() -> None:
+    from sim.experiment import resolve_wearer
+
+    s = parse_scenario(
+        {
+            "wearer": {"mass": 110, "height": 1.95},
+            "controller": {"model_wearer": {"mass": 90.0, "height": 1.8, "breadth": 0.5}},
+        }
+    )
+    assert s.wearer == WearerSection(mass=110.0, height=1.95)
+    assert isinstance(s.wearer.mass, float) and s.wearer.breadth is None
+    assert s.controller.model_wearer == WearerSection(90.0, 1.8, 0.5)
+    assert wearer_label(s.wearer) == "110kg_1.95m"
+    assert wearer_label(s.controller.model_wearer) == "90kg_1.8m_0.5m"
+    w = resolve_wearer(s.wearer)
+    assert (w.mass, w.height, w.id) == (110.0, 1.95, None)
+    assert w.breadth == pytest.approx(0.49 * 1.95 / 1.75)  # the nominal's, scaled by height
+    assert s.replace(duration=1.0).wearer == s.wearer  # survives a round trip
+
+
+def test_negative_wearer_mass_names_file_and_key(tmp_path: Path) -> None:
+    path = tmp_path / "x.toml"
+    path.write_text("wearer = { mass = -5.0, height = 1.95 }\n")
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(err.value) == f"{path}: wearer.mass: expected a value in [30, 200] kg, got -5.0"
+
+
+def test_wearer_option_parses_like_the_scenario_table() -> None:
+    assert parse_wearer("mass=110,height=1.95") == WearerSection(110.0, 1.95)
+    assert parse_wearer(" mass=110, height=1.95, breadth=0.5 ") == WearerSection(110.0, 1.95, 0.5)
+    assert parse_wearer("12") == 12 and parse_wearer("nominal") == "nominal"
+    for text, key in (
+        ("mass=-5,height=1.95", "wearer.mass"),
+        ("mass=110,height=tall", "wearer.height"),
+        ("mass=110,height=1.95,age=30", "wearer.age"),
+        ("mass=110,1.95", "wearer"),
+        ("mass=110", "wearer"),
+    ):
+        with pytest.raises(ScenarioError, match=re.escape(key)):
+            parse_wearer(text)
+
+
+def test_bad_custom_wearer_option_exits_2_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = str(tmp_path / "o")
+    assert main(["run", str(SCENARIOS[0]), "--wearer", "mass=-5,height=1.95", "--log", log]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "wearer.mass" in err, err
     assert list(tmp_path.iterdir()) == []
 
 
