@@ -36,6 +36,7 @@ A failed solve never raises: the result carries ``status`` and the best ``x`` fo
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -399,6 +400,14 @@ def _qpsolvers():
     return qpsolvers
 
 
+def _solve_errors() -> tuple[type[Exception], ...]:
+    """The errors a failed solve may raise: NumPy's, and qpsolvers' SolverError once
+    qpsolvers is imported (by the OSQP and ProxQP cascades, or by the caller)."""
+    qpsolvers = sys.modules.get("qpsolvers")
+    solver_error = () if qpsolvers is None else (qpsolvers.SolverError,)
+    return (ValueError, np.linalg.LinAlgError, *solver_error)
+
+
 def _found(solution: qpsolvers.Solution) -> bool:
     return bool(solution.found) and solution.x is not None and bool(np.all(np.isfinite(solution.x)))
 
@@ -751,9 +760,6 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         raise ValueError(f"level {bad.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
-    errors: tuple[type[Exception], ...] = (ValueError, np.linalg.LinAlgError)
-    if solver in ("cascade:osqp", "cascade:proxqp"):
-        errors += (_qpsolvers().SolverError,)
     t0 = time.perf_counter()
     try:
         unit = _unit_rows(stacked)
@@ -762,7 +768,7 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         else:
             dampings = [level.damping for level in levels]
             x, status = _solve_cascade(unit, dampings, n, solver.split(":", 1)[1])
-    except errors as err:
+    except _solve_errors() as err:
         x, status = np.full(n, np.nan), f"{solver} raised {type(err).__name__}: {err}"
     elapsed = time.perf_counter() - t0
     eq, ineq, active, counts = _residuals(stacked, x)

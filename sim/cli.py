@@ -2,8 +2,9 @@
 
 Subcommands:
     run SCENARIO   run a scenario file headless; write its .rrd log and metrics JSON
-    wearers        list the twelve study wearers and their total system mass (--mjcf DIR
-                   also writes each coupled exo + wearer model)
+    wearers        list the twelve study wearers and their total system mass, or one
+                   (--wearer mass=KG,height=M[,breadth=M]); --mjcf DIR also writes each
+                   coupled exo + wearer model
     validate       check our kinematics and dynamics against MuJoCo on random states
     campaign SPEC  run a benchmark campaign (cached; local process pool or Dask cluster)
     report DIR     write a campaign's Markdown report with its statistics and plots

@@ -534,7 +534,7 @@ def test_failed_solve_returns_a_status_instead_of_raising(
             raise qpsolvers.SolverError("injected failure")
         return np.zeros(2), 0.0, -1, {}
 
-    monkeypatch.setattr(hqp.qpsolvers, "solve_problem", no_solution)
+    monkeypatch.setattr(qpsolvers, "solve_problem", no_solution)
     monkeypatch.setattr(hqp.daqp, "solve", daqp_fails)
     result = hqp.solve(PUSHED, backend)
     assert result.status != "optimal"
