@@ -760,6 +760,8 @@ def solve(levels: list[Level], solver: str = "daqp") -> HQPResult:
         raise ValueError(f"level {bad.name!r}: A, b and C must be finite, bounds not NaN")
     if solver == "daqp" and any(level.damping > 0 for level in levels):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
+    if solver in ("cascade:osqp", "cascade:proxqp"):
+        _qpsolvers()  # an ImportError naming the extra now, not at the first level's QP
     t0 = time.perf_counter()
     try:
         unit = _unit_rows(stacked)
