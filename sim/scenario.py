@@ -16,14 +16,14 @@ Example (``scenarios/stand.toml``)::
     name = "pd"
     model_wearer = "nominal" # the controller's own model: "simulated", "nominal" or an id
 
+    [log]
+    rrd = true
+    rate_hz = 100.0
+
 A wearer who is not one of the study's is an inline table, for ``wearer`` and for
 ``controller.model_wearer``: ``wearer = { mass = 110.0, height = 1.95 }`` (kg, m), with an
 optional ``breadth`` (m; by default the nominal wearer's scaled by height,
 :func:`coex_ctrl.wearer.custom_wearer`).
-
-    [log]
-    rrd = true
-    rate_hz = 100.0
 """
 
 from __future__ import annotations
