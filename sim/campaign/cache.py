@@ -26,11 +26,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from coex_ctrl.models import MODELS
+
 if TYPE_CHECKING:
     from sim.campaign.spec import CampaignSpec, Task
 
 REPO = Path(__file__).resolve().parents[2]
-_MODELS = REPO / "models"
 # The simulator's modules and folders around a run, not in it (the campaign machinery,
 # the threshold bisection, the CLI, statistics, report and validation): they do not enter
 # the code version (paths relative to REPO).
@@ -52,19 +53,24 @@ def _source_files() -> Iterator[Path]:
     (except :data:`_NOT_RUN`), and the model files."""
     yield from sorted((REPO / "coex_ctrl").rglob("*.py"))
     yield from sorted(p for p in (REPO / "sim").rglob("*.py") if _executed(p))
-    yield from sorted(p for p in _MODELS.iterdir() if p.is_file())
+    yield from sorted(p for p in MODELS.iterdir() if p.is_file() and p.suffix != ".py")
 
 
 def code_version() -> str:
     """A hash of what a run executes: the controller's and the simulator's source (not
     the campaign, statistics, report, validation and CLI modules), the model files, and
-    the versions of the libraries the run calls. 16 hex digits."""
+    the versions of the libraries the run calls (``none`` for an optional one that is not
+    installed). 16 hex digits."""
     h = hashlib.sha256()
     for path in _source_files():
         h.update(str(path.relative_to(REPO)).encode())
         h.update(path.read_bytes())
     for lib in _LIBRARIES:
-        h.update(f"{lib}=={importlib.metadata.version(lib)}".encode())
+        try:
+            version = importlib.metadata.version(lib)
+        except importlib.metadata.PackageNotFoundError:
+            version = "none"
+        h.update(f"{lib}=={version}".encode())
     return h.hexdigest()[:16]
 
 

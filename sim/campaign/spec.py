@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from coex_ctrl.wearer import study_wearers
 from sim.campaign.cache import code_version, task_key
 from sim.scenario import ControllerSection, ScenarioError, parse_scenario, read_toml
-from sim.subjects import study_wearers
 from sim.threshold import Search, ThresholdError, ThresholdSpec, parse_threshold, searches
 
 ANALYSES = ("paper", "push_threshold", "none")
