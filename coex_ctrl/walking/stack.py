@@ -82,19 +82,16 @@ class WalkingTasks:
         self.release = {
             f: FramePoseTask(f, kp_position=0.0, kp_orientation=0.0) for f in SOLE.values()
         }
-        self.torso_pitch = FramePoseTask(
-            "torso",
-            kp_orientation=gains.kp_torso,
-            kd_orientation=gains.kd_torso,
-            axes=("pitch",),
-            rotation=heading,
-        )
-        self.torso_roll = FramePoseTask(
-            "torso",
-            kp_orientation=gains.kp_torso,
-            kd_orientation=gains.kd_torso,
-            axes=("roll",),
-            rotation=heading,
+        # The torso upright: its pitch and its roll on different levels (walking_levels).
+        self.torso_pitch, self.torso_roll = (
+            FramePoseTask(
+                "torso",
+                kp_orientation=gains.kp_torso,
+                kd_orientation=gains.kd_torso,
+                axes=(axis,),
+                rotation=heading,
+            )
+            for axis in ("pitch", "roll")
         )
         self.posture = PostureTask(np.asarray(q_posture, float), gains.kp_posture, gains.kd_posture)
         self.forces = ForceRegularizationTask()
