@@ -7,6 +7,7 @@ Subcommands:
                    coupled exo + wearer model
     validate       check our kinematics and dynamics against MuJoCo on random states
     campaign SPEC  run a benchmark campaign (cached; local process pool or Dask cluster)
+    check FILE...  validate scenario files or campaign specs without running anything
     report DIR     write a campaign's Markdown report with its statistics and plots
 
 Exit status: 0 success, 1 the run fell or the controller failed (files still written) or,
@@ -25,7 +26,7 @@ from tqdm import tqdm
 
 from coex_ctrl.models import EXO_XML
 from coex_ctrl.wearer import nominal_wearer, study_wearers, system_mass, write_coupled_mjcf
-from sim.scenario import ScenarioError, load_scenario, parse_wearer, wearer_label
+from sim.scenario import ScenarioError, load_scenario, parse_wearer, read_toml, wearer_label
 from sim.validate import validate
 
 
@@ -168,6 +169,33 @@ def _campaign(args: argparse.Namespace) -> int:
     return 1 if result.failed else 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    from sim.campaign import CampaignError, load_campaign, tasks, threshold_searches
+
+    status = 0
+    for path in args.files:
+        try:
+            data = read_toml(path, ScenarioError, "scenario or campaign")
+            if "scenarios" in data:  # a campaign spec names its scenario files
+                spec = load_campaign(path)
+                runs = tasks(spec)
+                what = f"{len(runs)} runs"
+                if spec.threshold is not None:
+                    what = f"{len(threshold_searches(spec, runs))} push-threshold searches"
+                print(f"{path}: a valid campaign, {spec.name!r}: {what}")
+            else:
+                s = load_scenario(path)
+                print(
+                    f"{path}: a valid scenario, {s.name!r}: {s.duration:g} s, wearer "
+                    f"{wearer_label(s.wearer)}, controller {s.controller.name}, "
+                    f"{len(s.all_pushes())} pushes"
+                )
+        except (ScenarioError, CampaignError) as err:
+            print(f"coex-sim check: {err}", file=sys.stderr)
+            status = 2
+    return status
+
+
 def _report(args: argparse.Namespace) -> int:
     from sim.report import write_report
 
@@ -235,6 +263,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--report", action="store_true", help="write the report when done")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=_campaign)
+
+    p = sub.add_parser(
+        "check", help="validate scenario files or campaign specs (TOML) without running them"
+    )
+    p.add_argument("files", type=Path, nargs="+", help="scenario or campaign files")
+    p.set_defaults(run=_check)
 
     p = sub.add_parser("report", help="write a campaign folder's report (Markdown, PNG)")
     p.add_argument("dir", type=Path, help="the campaign folder (its --out)")

@@ -46,6 +46,7 @@ from coex_ctrl.gait import GaitParameters
 from coex_ctrl.walking import WalkingConfig
 from coex_ctrl.wearer import BREADTH_RANGE, HEIGHT_RANGE, MASS_RANGE, study_wearers
 from sim.disturbances import PAPER_PUSHES, Push
+from sim.world import robot_body_names
 
 __all__ = [
     "Scenario",
@@ -54,8 +55,19 @@ __all__ = [
     "load_scenario",
     "parse_scenario",
     "parse_wearer",
+    "shown",
     "wearer_label",
 ]
+
+
+def shown(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` for an error message, cut to about ``limit`` characters (a long
+    list or string keeps its start and says how long it is)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    size = f", {len(value)} items" if isinstance(value, list | dict) else ""
+    return f"{text[:limit]}... ({len(text)} characters{size})"
 
 
 class ScenarioError(ValueError):
@@ -301,12 +313,12 @@ def _convert(tp: Any, value: Any, key: str, meta: dict) -> Any:
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
-            raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+            raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {shown(value)}")
         return _build(tp, value, key)
     if origin is list:
         (item,) = typing.get_args(tp)
         if not isinstance(value, list):
-            raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+            raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {shown(value)}")
         if meta.get("length") is not None and len(value) != meta["length"]:
             raise ScenarioError(f"{key}: expected {meta['length']} values, got {len(value)}")
         return [_convert(item, v, f"{key}[{k}]", {}) for k, v in enumerate(value)]
@@ -315,7 +327,7 @@ def _convert(tp: Any, value: Any, key: str, meta: dict) -> Any:
     if table is not None and isinstance(value, dict):
         return _build(table, value, key)
     if not any(_check_scalar(t, value) for t in options):
-        raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+        raise ScenarioError(f"{key}: expected {_type_name(tp)}, got {shown(value)}")
     lo, hi = meta.get("min"), meta.get("max")
     if (
         isinstance(value, int | float)
@@ -323,9 +335,11 @@ def _convert(tp: Any, value: Any, key: str, meta: dict) -> Any:
         and ((lo is not None and value < lo) or (hi is not None and value > hi))
     ):
         unit = f" {meta['unit']}" if meta.get("unit") else ""
-        raise ScenarioError(f"{key}: expected a value in [{lo:g}, {hi:g}]{unit}, got {value!r}")
+        raise ScenarioError(
+            f"{key}: expected a value in [{lo:g}, {hi:g}]{unit}, got {shown(value)}"
+        )
     if meta.get("choices") and value not in meta["choices"]:
-        raise ScenarioError(f"{key}: expected one of {list(meta['choices'])}, got {value!r}")
+        raise ScenarioError(f"{key}: expected one of {list(meta['choices'])}, got {shown(value)}")
     return float(value) if float in options and isinstance(value, int) else value
 
 
@@ -338,7 +352,7 @@ def _build(cls: type, data: dict, where: str) -> Any:
             raise ScenarioError(f"{key} is now {RENAMED[key]}: rename the key")
         if key in REMOVED:
             raise ScenarioError(f"{key} was removed: {REMOVED[key]} ({REMOVED_NOTE})")
-        raise ScenarioError(f"unknown key {key!r}; expected one of {sorted(fields)}")
+        raise ScenarioError(f"unknown key {shown(key)}; expected one of {sorted(fields)}")
     missing = [
         name
         for name, f in fields.items()
@@ -347,7 +361,7 @@ def _build(cls: type, data: dict, where: str) -> Any:
         and f.default_factory is dataclasses.MISSING
     ]
     if missing:
-        raise ScenarioError(f"{where}: missing key {missing[0]!r}")
+        raise ScenarioError(f"{where}: missing key {shown(missing[0])}")
     hints = typing.get_type_hints(cls)
     values = {}
     for name, value in data.items():
@@ -361,7 +375,8 @@ def _is_multiple(a: float, b: float) -> bool:
 
 
 def _check_references(s: Scenario) -> None:
-    """Cross-field checks: the wearer ids exist and the rates divide each other."""
+    """Cross-field checks: the wearer ids and the pushed bodies exist, the rates divide
+    each other."""
     if not _is_multiple(1.0 / s.control.rate_hz, s.world.timestep):
         raise ScenarioError(
             f"control.rate_hz: the control period 1/{s.control.rate_hz:g} s must be a whole "
@@ -377,6 +392,12 @@ def _check_references(s: Scenario) -> None:
         raise ScenarioError(
             f"uncertainty.upper_body_shift: expected each component within 0.2 m, got {shift}"
         )
+    bodies = robot_body_names()
+    for k, push in enumerate(s.pushes):
+        if push.body not in bodies:
+            raise ScenarioError(
+                f"pushes[{k}].body: unknown body {shown(push.body)}; expected one of {list(bodies)}"
+            )
     ids = sorted(study_wearers())
     for key, value in (
         ("wearer", s.wearer),
@@ -385,7 +406,8 @@ def _check_references(s: Scenario) -> None:
         allowed = ("nominal", "simulated") if key.startswith("controller") else ("nominal",)
         if isinstance(value, str) and value not in allowed:
             raise ScenarioError(
-                f"{key}: expected a study wearer id {ids} or one of {list(allowed)}, got {value!r}"
+                f"{key}: expected a study wearer id {ids} or one of {list(allowed)}"
+                f", got {shown(value)}"
             )
         if isinstance(value, int) and value not in ids:
             raise ScenarioError(f"{key}: unknown wearer {value}; the study wearers are {ids}")
@@ -407,13 +429,13 @@ def parse_wearer(text: str) -> str | int | WearerSection:
     for item in text.split(","):
         key, sep, value = (part.strip() for part in item.partition("="))
         if not sep or not key:
-            raise ScenarioError(f"wearer: expected mass=KG,height=M[,breadth=M], got {text!r}")
+            raise ScenarioError(f"wearer: expected mass=KG,height=M[,breadth=M], got {shown(text)}")
         if key in data:
-            raise ScenarioError(f"wearer.{key}: given twice in {text!r}")
+            raise ScenarioError(f"wearer.{key}: given twice in {shown(text)}")
         try:
             data[key] = float(value)
         except ValueError:
-            raise ScenarioError(f"wearer.{key}: expected a number, got {value!r}") from None
+            raise ScenarioError(f"wearer.{key}: expected a number, got {shown(value)}") from None
     return _build(WearerSection, data, "wearer")
 
 
@@ -436,14 +458,32 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
 
 
 def read_toml(path: Path, error: type[ValueError], what: str) -> dict:
-    """The parsed TOML file ``path``; a missing or invalid file raises ``error`` with one
-    line, ``"<file>: no such <what> file"`` or ``"<file>: not valid TOML: ..."``."""
+    """The parsed TOML file ``path``.
+
+    Raises:
+        error: with one line naming the file and what was expected: ``"<file>: no such
+            <what> file"``, ``"<file>: cannot read the <what> file: ..."`` (a folder, no
+            permission), ``"<file>: not a UTF-8 text file ..."`` or ``"<file>: not valid
+            TOML: ..."``.
+    """
     try:
-        return tomllib.loads(path.read_text())
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise error(f"{path}: no such {what} file") from None
+    except OSError as err:
+        raise error(f"{path}: cannot read the {what} file: {err.strerror or err}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise error(
+            f"{path}: not a UTF-8 text file (a {what} file is TOML, UTF-8 encoded): byte "
+            f"0x{raw[err.start]:02x} at position {err.start}"
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise error(f"{path}: not valid TOML: {err}") from None
+        message = " ".join(str(err).split())
+        raise error(f"{path}: not valid TOML: {message}") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

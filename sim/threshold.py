@@ -41,6 +41,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from coex_ctrl.gait import plan_footsteps
+from sim.scenario import shown
 
 __all__ = [
     "DIRECTIONS",
@@ -104,12 +105,12 @@ def parse_threshold(table: Any) -> ThresholdSpec:
         ThresholdError: naming the key (``threshold.<key>``) and what was expected.
     """
     if not isinstance(table, dict):
-        raise ThresholdError(f"threshold: expected a table, got {table!r}")
+        raise ThresholdError(f"threshold: expected a table, got {shown(table)}")
     fields = ThresholdSpec.__dataclass_fields__
     unknown = sorted(set(table) - set(fields))
     if unknown:
         raise ThresholdError(
-            f"unknown key 'threshold.{unknown[0]}'; expected one of {sorted(fields)}"
+            f"unknown key {shown('threshold.' + unknown[0])}; expected one of {sorted(fields)}"
         )
     for key in ("directions", "phases", "pulses"):
         if key not in table:
@@ -119,7 +120,7 @@ def parse_threshold(table: Any) -> ThresholdSpec:
         value = table[key]
         if not isinstance(value, list) or not value or any(v not in allowed for v in value):
             raise ThresholdError(
-                f"threshold.{key}: expected a non-empty list of {allowed}, got {value!r}"
+                f"threshold.{key}: expected a non-empty list of {allowed}, got {shown(value)}"
             )
     ranges = {
         "pulses": (1e-3, 2.0, "s"),
@@ -129,18 +130,21 @@ def parse_threshold(table: Any) -> ThresholdSpec:
     }
     if not isinstance(table["pulses"], list) or not table["pulses"]:
         got = table["pulses"]
-        raise ThresholdError(f"threshold.pulses: expected a non-empty list, got {got!r}")
+        raise ThresholdError(f"threshold.pulses: expected a non-empty list, got {shown(got)}")
     for key, (lo, hi, unit) in ranges.items():
         values = table.get(key, fields[key].default)
         for v in values if isinstance(values, list) else [values]:
             if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
                 raise ThresholdError(
-                    f"threshold.{key}: expected values in [{lo:g}, {hi:g}] {unit}, got {values!r}"
+                    f"threshold.{key}: expected values in [{lo:g}, {hi:g}] {unit}"
+                    f", got {shown(values)}"
                 )
     for key, lo, hi in (("step", 0, 1000), ("iterations", 1, 30)):
         v = table.get(key, fields[key].default)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise ThresholdError(f"threshold.{key}: expected an integer in [{lo}, {hi}], got {v!r}")
+            raise ThresholdError(
+                f"threshold.{key}: expected an integer in [{lo}, {hi}], got {shown(v)}"
+            )
     return ThresholdSpec(**{k: (list(v) if isinstance(v, list) else v) for k, v in table.items()})
 
 
@@ -159,7 +163,7 @@ def push_start(gait: Any, step: int, phase: str) -> float:
     last = len(plan.steps) - (2 if phase == "double" else 1)
     if not 0 <= step <= last:
         raise ValueError(
-            f"threshold.step: the plan has steps 0 to {last} for {phase!r}, got {step}"
+            f"threshold.step: the plan has steps 0 to {last} for {shown(phase)}, got {step}"
         )
     s = plan.steps[step]
     if phase == "early_single":

@@ -12,6 +12,7 @@ Frames and units: world z up, x forward, y left, floor at z = 0; SI units, radia
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import mujoco
@@ -21,9 +22,16 @@ from scipy.optimize import brentq
 from coex_ctrl import kinematics
 from coex_ctrl.model import RobotModel
 from coex_ctrl.models import SCENE_XML
-from coex_ctrl.wearer import SIDES, Wearer, coupled_spec
+from coex_ctrl.wearer import SIDES, Wearer, coupled_spec, nominal_wearer
 
-__all__ = ["SOLE_SITES", "World", "WorldConfig", "build_world", "standing_pose"]
+__all__ = [
+    "SOLE_SITES",
+    "World",
+    "WorldConfig",
+    "build_world",
+    "robot_body_names",
+    "standing_pose",
+]
 
 SOLE_SITES = ("l_sole", "r_sole")
 FRICTION_RANGE = (0.05, 3.0)
@@ -134,6 +142,16 @@ def build_world(
         ],
         robot=RobotModel.from_mujoco(model),
     )
+
+
+@functools.cache
+def robot_body_names() -> tuple[str, ...]:
+    """The bodies of the simulated exo and wearer, which a push may name: the same for
+    every wearer (the wearer's segments are welded to the same exo links whatever their
+    size), MuJoCo's world body left out."""
+    model = coupled_spec(nominal_wearer(), SCENE_XML).compile()
+    names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody))
+    return tuple(name for name in names if name != "world")
 
 
 def standing_pose(robot: RobotModel, knee: float = 0.10) -> np.ndarray:

@@ -73,7 +73,7 @@ def test_a_bad_spec_exits_2_with_one_line_before_any_run(tmp_path, capsys, chang
 
 
 def test_shipped_campaigns_are_the_studies_they_name():
-    from sim.campaign.spec import _threshold_searches
+    from sim.campaign.spec import threshold_searches
 
     paper = tasks(load_campaign(SCENARIOS / "campaign_paper.toml"))
     assert len(paper) == 12 * 3 * 2 and {t.scenario["duration"] for t in paper} == {20.0}
@@ -85,7 +85,7 @@ def test_shipped_campaigns_are_the_studies_they_name():
         0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4
     }  # fmt: skip
     spec = load_campaign(SCENARIOS / "campaign_push_threshold.toml")
-    assert len(_threshold_searches(spec, tasks(spec))) == 3 * 12 * 4 * 3 * 2
+    assert len(threshold_searches(spec, tasks(spec))) == 3 * 12 * 4 * 3 * 2
 
 
 def test_an_unknown_sweep_key_names_the_task(tmp_path):

@@ -69,6 +69,10 @@ BAD = {
     "gain under its old key": ("[controller]\nkp_com = 90.0\n", "now gains.kp_com"),
     "renamed gait key": ("[gait]\nstep_adjustment = 0.05\n", "now gait.step_adjustment_limit"),
     "removed swing option": ("[gait]\nswing_ramp = 0.05\n", "gait.swing_ramp was removed"),
+    "push on an unknown body": (
+        '[[pushes]]\nbody = "nosuchbody"\nforce = [10.0, 0.0, 0.0]\n',
+        "pushes[0].body: unknown body 'nosuchbody'",
+    ),
     "log rate not dividing": (
         "[control]\nrate_hz = 500.0\n[log]\nrate_hz = 300.0\n",
         "log.rate_hz",
@@ -92,6 +96,54 @@ def test_bad_scenario_exits_2_with_one_line_naming_file_and_key(
     assert len(err.splitlines()) == 1, err
     assert str(path) in err and key in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        (b"\xcc\xcdname = 'x'\n", "not a UTF-8 text file (a scenario file is TOML, UTF-8"),
+        (b"name = 'caf\xe9'\n", "byte 0xe9 at position 11"),
+        (None, "cannot read the scenario file"),  # a folder
+    ],
+    ids=["latin-1 start", "latin-1 inside", "a folder"],
+)
+def test_unreadable_scenario_exits_2_naming_the_file_and_what_was_expected(
+    content: bytes | None, expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bad.toml"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_bytes(content)
+    status = main(["run", str(path), "--log", str(tmp_path / "out" / "run"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1, err
+    assert f"{path}: " in err and expected in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_check_validates_every_shipped_file_and_names_each_bad_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """coex-sim check: one line per file; status 0 when all are valid, 2 when any is not,
+    and nothing written."""
+    shipped = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.toml"))
+    assert main(["check", *map(str, shipped)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == len(shipped)
+    for path, line in zip(shipped, out, strict=True):
+        kind = "campaign" if path.name.startswith("campaign_") else "scenario"
+        assert line.startswith(f"{path}: a valid {kind}"), line
+    assert "72 runs" in next(line for line in out if "campaign_paper" in line)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[pushes]]\nbody = "nosuchbody"\n')
+    assert main(["check", str(shipped[0]), str(bad)]) == 2
+    captured = capsys.readouterr()
+    assert len(captured.out.splitlines()) == 1
+    (line,) = captured.err.splitlines()
+    assert line.startswith(f"coex-sim check: {bad}: pushes[0].body: unknown body")
+    assert list(tmp_path.iterdir()) == [bad]
 
 
 def test_bad_command_line_override_exits_2(tmp_path: Path) -> None:

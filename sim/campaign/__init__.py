@@ -23,6 +23,7 @@ from sim.campaign.spec import (
     load_campaign,
     parse_campaign,
     tasks,
+    threshold_searches,
 )
 
 __all__ = [
@@ -37,4 +38,5 @@ __all__ = [
     "parse_campaign",
     "run_campaign",
     "tasks",
+    "threshold_searches",
 ]

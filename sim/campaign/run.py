@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from sim.campaign import cache
 from sim.campaign.executors import Executor
-from sim.campaign.spec import CampaignSpec, Task, _task, _threshold_searches, tasks
+from sim.campaign.spec import CampaignSpec, Task, _task, tasks, threshold_searches
 from sim.threshold import Search, next_force, pushed
 
 
@@ -60,7 +60,7 @@ class _Bisection:
 
     def __init__(self, spec: CampaignSpec, base: list[Task], version: str) -> None:
         self.spec, self.version = spec.threshold, version
-        self.searches = _threshold_searches(spec, base)
+        self.searches = threshold_searches(spec, base)
         self.total = len(self.searches) * self.spec.iterations
 
     def task(self, search: Search, force: float) -> Task:

@@ -18,10 +18,11 @@ from typing import Any
 
 from coex_ctrl.wearer import study_wearers
 from sim.campaign.cache import code_version, task_key
-from sim.scenario import ControllerSection, ScenarioError, parse_scenario, read_toml
+from sim.scenario import ControllerSection, ScenarioError, parse_scenario, read_toml, shown
 from sim.threshold import Search, ThresholdError, ThresholdSpec, parse_threshold, searches
 
 ANALYSES = ("paper", "push_threshold", "none")
+MAX_TASKS = 100_000  # runs one spec may make (each is a simulation of seconds to minutes)
 CONTROLLERS = tuple(dataclasses.fields(ControllerSection)[0].metadata["choices"])
 
 
@@ -104,7 +105,7 @@ _KEYS = {
 def _non_empty_list(data: dict, key: str) -> list:
     value = data[key]
     if not isinstance(value, list) or not value:
-        raise CampaignError(f"{key}: expected {_KEYS[key]}, got {value!r}")
+        raise CampaignError(f"{key}: expected {_KEYS[key]}, got {shown(value)}")
     return value
 
 
@@ -116,7 +117,8 @@ def _wearers(data: dict) -> list[int | str]:
     for k, w in enumerate(_non_empty_list(data, "wearers")):
         if w != "nominal" and (isinstance(w, bool) or w not in ids):
             raise CampaignError(
-                f'wearers[{k}]: unknown wearer {w!r}; expected a study wearer id {ids} or "nominal"'
+                f"wearers[{k}]: unknown wearer {shown(w)}"
+                f'; expected a study wearer id {ids} or "nominal"'
             )
     return list(value)
 
@@ -128,7 +130,7 @@ def _set_dotted(data: dict, key: str, value: Any) -> None:
     for name in tables:
         node = node.setdefault(name, {})
         if not isinstance(node, dict):
-            raise ScenarioError(f"{key}: {name!r} is not a table")
+            raise ScenarioError(f"{shown(key)}: {shown(name)} is not a table")
     node[last] = value
 
 
@@ -136,16 +138,20 @@ def _sweeps(data: dict) -> list[Sweep]:
     sweeps = []
     raw = data.get("sweep", [])
     if not isinstance(raw, list):
-        raise CampaignError(f"sweep: expected {_KEYS['sweep']}, got {raw!r}")
+        raise CampaignError(f"sweep: expected {_KEYS['sweep']}, got {shown(raw)}")
     for k, s in enumerate(raw):
         if not isinstance(s, dict) or set(s) != {"key", "values"}:
             got = sorted(s) if isinstance(s, dict) else s
-            raise CampaignError(f"sweep[{k}]: expected the keys ['key', 'values'], got {got!r}")
+            raise CampaignError(
+                f"sweep[{k}]: expected the keys ['key', 'values'], got {shown(got)}"
+            )
         if not isinstance(s["key"], str) or not s["key"]:
-            raise CampaignError(f"sweep[{k}].key: expected a dotted scenario key, got {s['key']!r}")
+            raise CampaignError(
+                f"sweep[{k}].key: expected a dotted scenario key, got {shown(s['key'])}"
+            )
         if not isinstance(s["values"], list) or not s["values"]:
             raise CampaignError(
-                f"sweep[{k}].values: expected a non-empty list, got {s['values']!r}"
+                f"sweep[{k}].values: expected a non-empty list, got {shown(s['values'])}"
             )
         sweeps.append(Sweep(s["key"], list(s["values"])))
     return sweeps
@@ -163,13 +169,13 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
     """
     unknown = sorted(set(data) - set(_KEYS))
     if unknown:
-        raise CampaignError(f"unknown key {unknown[0]!r}; expected one of {sorted(_KEYS)}")
+        raise CampaignError(f"unknown key {shown(unknown[0])}; expected one of {sorted(_KEYS)}")
     for key in ("scenarios", "controllers"):
         if key not in data:
             raise CampaignError(f"{key}: missing; expected {_KEYS[key]}")
     analysis = data.get("analysis", "none")
     if analysis not in ANALYSES:
-        raise CampaignError(f"analysis: expected one of {list(ANALYSES)}, got {analysis!r}")
+        raise CampaignError(f"analysis: expected one of {list(ANALYSES)}, got {shown(analysis)}")
     scenarios = {}
     for k, file in enumerate(_non_empty_list(data, "scenarios")):
         path = base / str(file)
@@ -181,7 +187,8 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
     for k, c in enumerate(controllers):
         if c not in CONTROLLERS:
             raise CampaignError(
-                f"controllers[{k}]: unknown controller {c!r}; expected one of {list(CONTROLLERS)}"
+                f"controllers[{k}]: unknown controller {shown(c)}"
+                f"; expected one of {list(CONTROLLERS)}"
             )
     seeds = data.get("seeds", [0])
     if (
@@ -189,13 +196,13 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         or not seeds
         or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
     ):
-        raise CampaignError(f"seeds: expected {_KEYS['seeds']}, got {seeds!r}")
+        raise CampaignError(f"seeds: expected {_KEYS['seeds']}, got {shown(seeds)}")
     sets = data.get("set", {})
     if not isinstance(sets, dict):
-        raise CampaignError(f"set: expected {_KEYS['set']}, got {sets!r}")
+        raise CampaignError(f"set: expected {_KEYS['set']}, got {shown(sets)}")
     rrd = data.get("rrd", False)
     if not isinstance(rrd, bool):
-        raise CampaignError(f"rrd: expected true or false, got {rrd!r}")
+        raise CampaignError(f"rrd: expected true or false, got {shown(rrd)}")
     if (analysis == "push_threshold") != ("threshold" in data):
         raise CampaignError(
             'threshold: a [threshold] table goes with analysis = "push_threshold", and only there'
@@ -217,9 +224,17 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         sweeps=_sweeps(data),
         threshold=threshold,
     )
+    count = len(scenarios) * len(spec.controllers) * len(spec.wearers) * len(spec.seeds)
+    for sweep in spec.sweeps:
+        count *= len(sweep.values)
+    if count > MAX_TASKS:
+        raise CampaignError(
+            f"the spec makes {count} runs (scenarios x sweep values x controllers x wearers "
+            f"x seeds); expected at most {MAX_TASKS}"
+        )
     base = tasks(spec)  # every task's scenario must be valid before anything runs
     if threshold is not None:
-        _threshold_searches(spec, base)  # and every search's push time
+        threshold_searches(spec, base)  # and every search's push time
     return spec
 
 
@@ -265,7 +280,7 @@ def tasks(spec: CampaignSpec, version: str | None = None) -> list[Task]:
             data = json.loads(json.dumps(base))  # a deep copy of plain TOML data
             data.setdefault("name", path.stem)
             swept = dict(zip((s.key for s in spec.sweeps), values, strict=True))
-            where = f"{path.name}" + "".join(f", {k} = {v!r}" for k, v in swept.items())
+            where = f"{path.name}" + "".join(f", {k} = {shown(v)}" for k, v in swept.items())
             try:
                 for key, value in (spec.set | swept).items():
                     _set_dotted(data, key, value)
@@ -288,7 +303,7 @@ def _task(labels: dict, data: dict, version: str, where: str) -> Task:
     return Task(labels, scenario, task_key(scenario, version))
 
 
-def _threshold_searches(spec: CampaignSpec, base: list[Task]) -> list[Search]:
+def threshold_searches(spec: CampaignSpec, base: list[Task]) -> list[Search]:
     """Every push-threshold search of the campaign (its tasks x directions x phases x
     pulses)."""
     from sim.experiment import gait_parameters
