@@ -120,13 +120,14 @@ def solve(levels: list[Level], solver: str = "cascade:daqp") -> HQPResult:
     """Solve the hierarchy ``levels`` (highest priority first).
 
     Args:
-        levels: at least one level; all matrices have the same number of columns (the
-            variables ``x``, in whatever units the caller chose: rows are normalised).
+        levels: at least one level; all matrices have the same number of columns ``n``
+            (the variables ``x``, in whatever units the caller chose: rows are
+            normalised).
         solver: one of :data:`SOLVERS`; by default the DAQP cascade, the back-end the
             controllers use (module docstring).
 
     Returns:
-        The solution, per-level residuals (in the rows' own units), status, solve time
+        The solution ``x`` (n,), per-level residuals (in the rows' own units), status, solve time
         (wall, s) and each level's active inequality rows. A solver that raises or finds
         no solution gives a status saying so and ``x`` NaN (or the cascade's last point).
 
@@ -134,6 +135,8 @@ def solve(levels: list[Level], solver: str = "cascade:daqp") -> HQPResult:
         ValueError: an unknown ``solver``; no level, or none with a matrix; matrices
             whose column counts differ; non-finite A, b or C, or NaN bounds; a damped
             level given to ``"daqp"``. (A :class:`Level` checks its own shapes.)
+        ImportError: ``"cascade:osqp"`` or ``"cascade:proxqp"`` without qpsolvers
+            installed, naming the extra that installs it.
     """
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; expected one of {list(SOLVERS)}")

@@ -283,8 +283,8 @@ def _levels_until_qp(
     h_held: np.ndarray,
 ):
     """Levels ``k, k + 1, …`` of the cascade (:func:`_solve_cascade`; the levels stacked
-    by :func:`_stacked`) for as long as each level's least-squares step meets every
-    inequality, in one compiled call.
+    by :func:`~coex_ctrl.hqp.levels._stacked`) for as long as each level's least-squares
+    step meets every inequality, in one compiled call.
 
     Returns the index of the first level whose QP must be solved (the number of levels
     when none is left, or when no freedom is), the cascade's state ``(x, Z, G_held,
