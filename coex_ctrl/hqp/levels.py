@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-INF = 1e30  # DAQP's infinity
+INF = 1e30  # DAQP's infinity: both back-ends cap their bounds at it
 RANK_TOL = 1e-4  # relative singular-value threshold of the null-space basis
 FIX_TOL = 1e-6  # a row violated by more than this has its value fixed for the levels below
 HOLD_TOL = 1e-9  # slack added when holding a higher level's inequality rows
