@@ -61,43 +61,92 @@ class ContactReading:
     n_points: int
 
 
+def foot_lookup(ngeom: int, foot_geoms: dict[str, int]) -> np.ndarray:
+    """(ngeom,) the index of each geom's foot in ``foot_geoms``' order, -1 for other geoms."""
+    foot_of_geom = np.full(ngeom, -1, dtype=np.int64)
+    for k, geom in enumerate(foot_geoms.values()):
+        foot_of_geom[geom] = k
+    return foot_of_geom
+
+
+def _contact_forces(m: mujoco.MjModel, d: mujoco.MjData, contact) -> tuple[np.ndarray, ...]:
+    """Where the contact-frame force of each contact is: ``(forces, address, dim)``, contact
+    ``i``'s force ``forces[address[i] : address[i] + dim[i]]`` (none when ``address[i] < 0``).
+
+    With elliptic cones that is MuJoCo's own ``efc_force`` at the contact's ``efc_address``
+    (what ``mj_contactForce`` copies). With pyramidal cones ``efc_force`` holds the pyramid's
+    edge forces, so each contact's force is decoded by ``mj_contactForce`` (one call per
+    contact: slower, the same readings).
+    """
+    if m.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
+        return d.efc_force, contact.efc_address, contact.dim
+    n = len(contact.dim)
+    forces, local = np.zeros((n, 3)), np.zeros(6)
+    for i in range(n):
+        mujoco.mj_contactForce(m, d, i, local)
+        forces[i] = local[:3]
+    return forces.ravel(), np.arange(0, 3 * n, 3, dtype=np.int32), np.full(n, 3, dtype=np.int32)
+
+
 def foot_contacts(
     m: mujoco.MjModel, d: mujoco.MjData, foot_geoms: dict[str, int], sole_sites: dict[str, int]
 ) -> dict[str, ContactReading]:
     """Sum each foot's contact forces with anything (the floor) into a sole-frame wrench.
 
-    ``mj_contactForce`` gives the force in the contact frame whose first axis is the
-    normal pointing from geom1 to geom2; that force acts on geom2 (and its opposite on
-    geom1).
+    A contact whose geom2 is a foot's geom pushes on that foot with its force; otherwise, if
+    its geom1 is, with the opposite force. MuJoCo's contact-frame force (``mj_contactForce``:
+    first axis the normal from geom1 to geom2, the force acting on geom2) is rotated to world
+    axes by the contact frame and summed in the contact array's order.
+
+    Args:
+        foot_geoms: foot name -> the geom id of its sole. sole_sites: foot name -> the
+            site id of its sole frame (origin the sole centre, z the sole's normal).
+
+    Returns:
+        Per foot (``foot_geoms``' order), its :class:`ContactReading`: the force in world
+        axes, N, and ``[force; torque]`` in the sole site's axes about the sole centre, N
+        and N m, and the number of contacts summed (those MuJoCo excluded from the
+        constraint, ``efc_address < 0``, count with zero force).
     """
-    geom_to_foot = {g: name for name, g in foot_geoms.items()}
-    ids: dict[str, list[int]] = {name: [] for name in foot_geoms}
-    signs: dict[str, list[float]] = {name: [] for name in foot_geoms}
+    feet = _sense_feet(
+        m, d, foot_lookup(m.ngeom, foot_geoms), np.array([sole_sites[f] for f in foot_geoms]), 0.0
+    )
+    force, wrench, n_points = feet[:3]
+    return {
+        name: ContactReading(force[k], wrench[k], int(n_points[k]))
+        for k, name in enumerate(foot_geoms)
+    }
+
+
+def _sense_feet(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    foot_of_geom: np.ndarray,
+    sites: np.ndarray,
+    threshold: float,
+    noise: np.ndarray | None = None,
+) -> tuple[np.ndarray, ...]:
+    """:func:`_feet_kernel` on MjData's arrays (the contact array read once)."""
     contact = d.contact  # one view of MuJoCo's contact array (each access builds one)
-    for i, (g1, g2) in enumerate(zip(contact.geom1.tolist(), contact.geom2.tolist(), strict=True)):
-        if g2 in geom_to_foot:  # the force acts on geom2
-            ids[geom_to_foot[g2]].append(i)
-            signs[geom_to_foot[g2]].append(1.0)
-        elif g1 in geom_to_foot:  # its opposite on geom1
-            ids[geom_to_foot[g1]].append(i)
-            signs[geom_to_foot[g1]].append(-1.0)
-    local, out = np.zeros(6), {}
-    for name in foot_geoms:
-        f_local = np.empty((len(ids[name]), 3))
-        for k, i in enumerate(ids[name]):
-            mujoco.mj_contactForce(m, d, i, local)
-            f_local[k] = local[:3]
-        site = sole_sites[name]
-        force, wrench = _sole_wrench(
-            np.array(signs[name]),
-            contact.frame[ids[name]].reshape(-1, 3, 3),
-            f_local,
-            contact.pos[ids[name]],
-            d.site_xpos[site],
-            d.site_xmat[site].reshape(3, 3),
-        )
-        out[name] = ContactReading(force, wrench, len(ids[name]))
-    return out
+    forces, address, dim = _contact_forces(m, d, contact)
+    return _feet_kernel(
+        contact.geom,
+        contact.frame,
+        contact.pos,
+        forces,
+        address,
+        dim,
+        foot_of_geom,
+        d.site_xpos,
+        d.site_xmat,
+        sites,
+        threshold,
+        _NO_NOISE if noise is None else noise,
+        noise is not None,
+    )
+
+
+_NO_NOISE = np.zeros((0, 6))
 
 
 @njit(cache=True)
@@ -118,6 +167,106 @@ def _sole_wrench(
         force += f_world
         torque += cross(pos[k] - origin, f_world)
     return force, np.concatenate((R.T @ force, R.T @ torque))
+
+
+@njit(cache=True)
+def _matrix(row: np.ndarray) -> np.ndarray:
+    """A 3 x 3 matrix (C order) of a row of 9 (MuJoCo's ``xmat`` and contact frames)."""
+    out = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = row[3 * r + c]
+    return out
+
+
+@njit(cache=True)
+def _feet_kernel(
+    geom: np.ndarray,
+    frame: np.ndarray,
+    pos: np.ndarray,
+    forces: np.ndarray,
+    address: np.ndarray,
+    dim: np.ndarray,
+    foot_of_geom: np.ndarray,
+    site_xpos: np.ndarray,
+    site_xmat: np.ndarray,
+    sites: np.ndarray,
+    threshold: float,
+    noise: np.ndarray,
+    noisy: bool,
+) -> tuple[np.ndarray, ...]:
+    """Every foot's sensor reading from MuJoCo's contact array, in one call.
+
+    Args:
+        geom, frame, pos: the contacts' ``(geom1, geom2)``, frames (rows: the normal and the
+            tangents, world axes) and points (world), as in ``d.contact``.
+        forces, address, dim: contact ``i``'s force in its frame is
+            ``forces[address[i] : address[i] + dim[i]]`` (its first 3 entries; zero when
+            ``address[i] < 0``): :func:`_contact_forces`.
+        foot_of_geom: :func:`foot_lookup`. sites: each foot's sole site id.
+        threshold: normal force above which a foot is in contact, N.
+        noise: (n_feet, 6) added to each measured wrench when ``noisy``.
+
+    Returns:
+        ``(force_world, wrench, n_points, measured, cop, contact, zmp)``: per foot the exact
+        world force (3), the exact sole-frame wrench ``[force; torque]`` about the sole
+        centre (6) and the number of contacts; the measured wrench (exact plus noise), its
+        CoP ``(x, y)`` in the sole frame (NaN without contact) and the contact flag
+        (normal force above ``threshold``); and the ZMP of the feet in contact on
+        ``z = 0`` (NaN when none is).
+    """
+    n_feet, n_con = len(sites), len(geom)
+    foot, sign = np.full(n_con, -1), np.ones(n_con)
+    for i in range(n_con):
+        g1, g2 = geom[i, 0], geom[i, 1]
+        if g2 >= 0 and foot_of_geom[g2] >= 0:  # the force acts on geom2
+            foot[i] = foot_of_geom[g2]
+        elif g1 >= 0 and foot_of_geom[g1] >= 0:  # its opposite on geom1
+            foot[i], sign[i] = foot_of_geom[g1], -1.0
+    force_world, wrench = np.zeros((n_feet, 3)), np.zeros((n_feet, 6))
+    n_points = np.zeros(n_feet, dtype=np.int64)
+    for f in range(n_feet):
+        ids = np.nonzero(foot == f)[0]
+        n = len(ids)
+        f_local, frames = np.zeros((n, 3)), np.empty((n, 3, 3))
+        for k in range(n):
+            i = ids[k]
+            frames[k] = _matrix(frame[i])
+            if address[i] >= 0:
+                for j in range(min(dim[i], 3)):
+                    f_local[k, j] = forces[address[i] + j]
+        s = sites[f]
+        force_world[f], wrench[f] = _sole_wrench(
+            sign[ids], frames, f_local, pos[ids], site_xpos[s], _matrix(site_xmat[s])
+        )
+        n_points[f] = n
+    measured = wrench.copy()
+    if noisy:
+        measured += noise
+    cop, contact = np.full((n_feet, 2), np.nan), np.zeros(n_feet, dtype=np.bool_)
+    F, tau, any_contact = np.zeros(3), np.zeros(3), False
+    for f in range(n_feet):
+        w = measured[f]
+        fz = w[2]
+        if fz > threshold:
+            contact[f] = True
+            cop[f, 0], cop[f, 1] = -w[4] / fz, w[3] / fz
+            s = sites[f]
+            R, o = _matrix(site_xmat[s]), site_xpos[s].copy()
+            f_world = R @ w[:3]
+            torque = R @ w[3:] + cross(o, f_world)
+            if any_contact:
+                F += f_world
+                tau += torque
+            else:
+                F[:], tau[:], any_contact = f_world, torque, True
+    zmp = np.full(3, np.nan)
+    if any_contact and not F[2] <= 1e-9:  # as zmp_on_ground (a NaN force gives x, y NaN)
+        ground_z = 0.0  # the same arithmetic as zmp_on_ground
+        zmp[0] = (-tau[1] + ground_z * F[0]) / F[2]
+        zmp[1] = (tau[0] + ground_z * F[1]) / F[2]
+        zmp[2] = ground_z
+    return force_world, wrench, n_points, measured, cop, contact, zmp
 
 
 def zmp_on_ground(
@@ -160,35 +309,44 @@ class Sensors:
         self._rng = np.random.default_rng(self.config.seed)
         self._buffer: deque[State] = deque(maxlen=self.config.delay_ticks + 1)
         self.last_contacts: dict[str, ContactReading] = {}
+        self._foot_of_geom = foot_lookup(m.ngeom, self.foot_geoms)
+        self._sites = np.array([self.sole_sites[name] for name in self.foot_geoms])
 
     def read(self, d: mujoco.MjData) -> State:
-        """The (possibly delayed and noisy) state; ``last_contacts`` keeps the exact readings."""
+        """The (possibly delayed and noisy) state; ``last_contacts`` keeps the exact readings.
+
+        Per foot (``foot_geoms``' order) the :class:`FootSensor` holds the wrench of
+        :func:`foot_contacts` plus the force noise (``[force; torque]`` in the sole site's
+        axes about the sole centre, N and N m), its CoP ``(x, y)`` in the sole frame, m, and
+        the contact flag (normal force above ``contact_threshold``); the ZMP is that of the
+        feet in contact, world coordinates on ``z = 0``, NaN when none is. All contact forces
+        are read in one compiled call (:func:`_feet_kernel`); with pyramidal friction cones
+        (``<option cone="pyramidal"/>``) each contact's force is first decoded by
+        ``mj_contactForce``, slower but the same readings.
+        """
         cfg = self.config
-        contacts = foot_contacts(self.m, d, self.foot_geoms, self.sole_sites)
-        self.last_contacts = contacts
         q = np.array(d.qpos)
         v = v_from_qvel(d.qpos, d.qvel)
         if cfg.noise_q > 0:
             q[7:] += self._rng.normal(0.0, cfg.noise_q, q.size - 7)
         if cfg.noise_v > 0:
             v += self._rng.normal(0.0, cfg.noise_v, v.size)
-        feet = {}
-        forces, torques = [], []
-        for name, reading in contacts.items():
-            wrench = reading.wrench_sole.copy()
-            if cfg.noise_force > 0:
-                wrench[:3] += self._rng.normal(0.0, cfg.noise_force, 3)
-                wrench[3:] += self._rng.normal(0.0, 0.1 * cfg.noise_force, 3)
-            fz = wrench[2]
-            contact = bool(fz > cfg.contact_threshold)
-            cop = np.array([-wrench[4] / fz, wrench[3] / fz]) if contact else np.full(2, np.nan)
-            feet[name] = FootSensor(wrench, cop, contact)
-            if contact:
-                site = self.sole_sites[name]
-                R, o = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
-                f_world = R @ wrench[:3]
-                forces.append(f_world)
-                torques.append(R @ wrench[3:] + cross(o, f_world))
-        zmp = zmp_on_ground(forces, torques) if forces else np.full(3, np.nan)
+        noise = None
+        if cfg.noise_force > 0:  # drawn foot by foot, force then torque
+            noise = np.empty((len(self.foot_geoms), 6))
+            for k in range(len(noise)):
+                noise[k, :3] = self._rng.normal(0.0, cfg.noise_force, 3)
+                noise[k, 3:] = self._rng.normal(0.0, 0.1 * cfg.noise_force, 3)
+        force, wrench, n_points, measured, cop, contact, zmp = _sense_feet(
+            self.m, d, self._foot_of_geom, self._sites, cfg.contact_threshold, noise
+        )
+        self.last_contacts = {
+            name: ContactReading(force[k], wrench[k], int(n_points[k]))
+            for k, name in enumerate(self.foot_geoms)
+        }
+        feet = {
+            name: FootSensor(measured[k], cop[k], bool(contact[k]))
+            for k, name in enumerate(self.foot_geoms)
+        }
         self._buffer.append(State(float(d.time), q, v, feet, zmp))
         return self._buffer[0]
