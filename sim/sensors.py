@@ -19,8 +19,7 @@ import numpy as np
 from numba import njit
 
 from coex_ctrl.interface import FootSensor, State
-from coex_ctrl.spatial import cross
-from sim.convention import v_from_qvel
+from coex_ctrl.spatial import cross, quat_to_rot
 
 __all__ = ["ContactReading", "SensorConfig", "Sensors", "foot_contacts", "zmp_on_ground"]
 
@@ -61,12 +60,22 @@ class ContactReading:
     n_points: int
 
 
-def foot_lookup(ngeom: int, foot_geoms: dict[str, int]) -> np.ndarray:
-    """(ngeom,) the index of each geom's foot in ``foot_geoms``' order, -1 for other geoms."""
+def _feet_layout(foot_geoms: dict[str, int], sole_sites: dict[str, int], ngeom: int) -> np.ndarray:
+    """The feet as :func:`_read_kernel` takes them: their number, each foot's sole site id
+    (``foot_geoms``' order), then for each of the model's ``ngeom`` geoms the index of its
+    foot, -1 for the geoms of no foot."""
     foot_of_geom = np.full(ngeom, -1, dtype=np.int64)
     for k, geom in enumerate(foot_geoms.values()):
         foot_of_geom[geom] = k
-    return foot_of_geom
+    sites = [sole_sites[f] for f in foot_geoms]
+    return np.concatenate((np.array([len(sites), *sites], dtype=np.int64), foot_of_geom))
+
+
+_PYRAMIDAL = int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
+_NO_NOISE = np.zeros((0, 6))
+# Columns of _read_kernel's per-foot rows.
+_FORCE, _WRENCH, _MEASURED, _COP = slice(0, 3), slice(3, 9), slice(9, 15), slice(15, 17)
+_N_POINTS, _CONTACT, _COLUMNS = 17, 18, 19
 
 
 def _contact_forces(m: mujoco.MjModel, d: mujoco.MjData, contact) -> tuple[np.ndarray, ...]:
@@ -76,9 +85,9 @@ def _contact_forces(m: mujoco.MjModel, d: mujoco.MjData, contact) -> tuple[np.nd
     With elliptic cones that is MuJoCo's own ``efc_force`` at the contact's ``efc_address``
     (what ``mj_contactForce`` copies). With pyramidal cones ``efc_force`` holds the pyramid's
     edge forces, so each contact's force is decoded by ``mj_contactForce`` (one call per
-    contact: slower, the same readings).
+    contact from Python: slower, the same readings).
     """
-    if m.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
+    if m.opt.cone != _PYRAMIDAL:
         return d.efc_force, contact.efc_address, contact.dim
     n = len(contact.dim)
     forces, local = np.zeros((n, 3)), np.zeros(6)
@@ -86,6 +95,33 @@ def _contact_forces(m: mujoco.MjModel, d: mujoco.MjData, contact) -> tuple[np.nd
         mujoco.mj_contactForce(m, d, i, local)
         forces[i] = local[:3]
     return forces.ravel(), np.arange(0, 3 * n, 3, dtype=np.int32), np.full(n, 3, dtype=np.int32)
+
+
+def _sense(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    feet: np.ndarray,
+    threshold: float,
+    noise: np.ndarray = _NO_NOISE,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_read_kernel` on MjData's arrays (the contact array read once)."""
+    contact = d.contact  # one view of MuJoCo's contact array (each access builds one)
+    forces, address, dim = _contact_forces(m, d, contact)
+    return _read_kernel(
+        d.qpos,
+        d.qvel,
+        contact.geom,
+        contact.frame,
+        contact.pos,
+        forces,
+        address,
+        dim,
+        d.site_xpos,
+        d.site_xmat,
+        feet,
+        threshold,
+        noise,
+    )
 
 
 def foot_contacts(
@@ -108,45 +144,15 @@ def foot_contacts(
         and N m, and the number of contacts summed (those MuJoCo excluded from the
         constraint, ``efc_address < 0``, count with zero force).
     """
-    feet = _sense_feet(
-        m, d, foot_lookup(m.ngeom, foot_geoms), np.array([sole_sites[f] for f in foot_geoms]), 0.0
-    )
-    force, wrench, n_points = feet[:3]
+    rows = _sense(m, d, _feet_layout(foot_geoms, sole_sites, m.ngeom), 0.0)[2]
+    return _readings(foot_geoms, rows)
+
+
+def _readings(names, rows: np.ndarray) -> dict[str, ContactReading]:
     return {
-        name: ContactReading(force[k], wrench[k], int(n_points[k]))
-        for k, name in enumerate(foot_geoms)
+        name: ContactReading(rows[k, _FORCE], rows[k, _WRENCH], int(rows[k, _N_POINTS]))
+        for k, name in enumerate(names)
     }
-
-
-def _sense_feet(
-    m: mujoco.MjModel,
-    d: mujoco.MjData,
-    foot_of_geom: np.ndarray,
-    sites: np.ndarray,
-    threshold: float,
-    noise: np.ndarray | None = None,
-) -> tuple[np.ndarray, ...]:
-    """:func:`_feet_kernel` on MjData's arrays (the contact array read once)."""
-    contact = d.contact  # one view of MuJoCo's contact array (each access builds one)
-    forces, address, dim = _contact_forces(m, d, contact)
-    return _feet_kernel(
-        contact.geom,
-        contact.frame,
-        contact.pos,
-        forces,
-        address,
-        dim,
-        foot_of_geom,
-        d.site_xpos,
-        d.site_xmat,
-        sites,
-        threshold,
-        _NO_NOISE if noise is None else noise,
-        noise is not None,
-    )
-
-
-_NO_NOISE = np.zeros((0, 6))
 
 
 @njit(cache=True)
@@ -180,42 +186,52 @@ def _matrix(row: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _feet_kernel(
+def _read_kernel(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
     geom: np.ndarray,
     frame: np.ndarray,
     pos: np.ndarray,
     forces: np.ndarray,
     address: np.ndarray,
     dim: np.ndarray,
-    foot_of_geom: np.ndarray,
     site_xpos: np.ndarray,
     site_xmat: np.ndarray,
-    sites: np.ndarray,
+    feet: np.ndarray,
     threshold: float,
     noise: np.ndarray,
-    noisy: bool,
-) -> tuple[np.ndarray, ...]:
-    """Every foot's sensor reading from MuJoCo's contact array, in one call.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The exact sensor readings from MjData's arrays, in one call.
 
     Args:
+        qpos, qvel: MuJoCo's.
         geom, frame, pos: the contacts' ``(geom1, geom2)``, frames (rows: the normal and the
             tangents, world axes) and points (world), as in ``d.contact``.
         forces, address, dim: contact ``i``'s force in its frame is
             ``forces[address[i] : address[i] + dim[i]]`` (its first 3 entries; zero when
             ``address[i] < 0``): :func:`_contact_forces`.
-        foot_of_geom: :func:`foot_lookup`. sites: each foot's sole site id.
+        site_xpos, site_xmat: MuJoCo's. feet: :func:`_feet_layout`.
         threshold: normal force above which a foot is in contact, N.
-        noise: (n_feet, 6) added to each measured wrench when ``noisy``.
+        noise: (n_feet, 6) added to each measured wrench, or (0, 6) for none.
 
     Returns:
-        ``(force_world, wrench, n_points, measured, cop, contact, zmp)``: per foot the exact
-        world force (3), the exact sole-frame wrench ``[force; torque]`` about the sole
-        centre (6) and the number of contacts; the measured wrench (exact plus noise), its
-        CoP ``(x, y)`` in the sole frame (NaN without contact) and the contact flag
-        (normal force above ``threshold``); and the ZMP of the feet in contact on
-        ``z = 0`` (NaN when none is).
+        ``(q, v, rows, zmp)``: ``q`` a copy of ``qpos``; ``v`` what
+        :func:`sim.convention.v_from_qvel` gives, with the same arithmetic, bit for bit (the
+        base's linear velocity rotated into the base frame); one row per foot: the exact
+        world force (columns 0-2, N), the exact sole-frame wrench ``[force; torque]`` about
+        the sole centre (3-8, N and N m), the measured wrench (exact plus noise, 9-14), its
+        CoP ``(x, y)`` in the sole frame (15-16, m; NaN without contact), the number of
+        contacts (17) and the contact flag (18: 1.0 when the measured normal force is above
+        ``threshold``); the ZMP of the feet in contact on ``z = 0`` (world, m; NaN when
+        none is).
     """
-    n_feet, n_con = len(sites), len(geom)
+    q = qpos.copy()
+    v = qvel.copy()
+    quat = q[3:7]
+    R_base = quat_to_rot(quat / np.sqrt(np.dot(quat, quat)))  # np.linalg.norm's arithmetic
+    v[0:3] = R_base.T @ v[0:3]
+    n_feet, n_con = feet[0], len(geom)
+    sites, foot_of_geom = feet[1 : 1 + n_feet], feet[1 + n_feet :]
     foot, sign = np.full(n_con, -1), np.ones(n_con)
     for i in range(n_con):
         g1, g2 = geom[i, 0], geom[i, 1]
@@ -223,8 +239,7 @@ def _feet_kernel(
             foot[i] = foot_of_geom[g2]
         elif g1 >= 0 and foot_of_geom[g1] >= 0:  # its opposite on geom1
             foot[i], sign[i] = foot_of_geom[g1], -1.0
-    force_world, wrench = np.zeros((n_feet, 3)), np.zeros((n_feet, 6))
-    n_points = np.zeros(n_feet, dtype=np.int64)
+    rows = np.empty((n_feet, _COLUMNS))
     for f in range(n_feet):
         ids = np.nonzero(foot == f)[0]
         n = len(ids)
@@ -236,21 +251,18 @@ def _feet_kernel(
                 for j in range(min(dim[i], 3)):
                     f_local[k, j] = forces[address[i] + j]
         s = sites[f]
-        force_world[f], wrench[f] = _sole_wrench(
+        force, wrench = _sole_wrench(
             sign[ids], frames, f_local, pos[ids], site_xpos[s], _matrix(site_xmat[s])
         )
-        n_points[f] = n
-    measured = wrench.copy()
-    if noisy:
-        measured += noise
-    cop, contact = np.full((n_feet, 2), np.nan), np.zeros(n_feet, dtype=np.bool_)
+        rows[f, 0:3], rows[f, 3:9], rows[f, 17] = force, wrench, n
+        rows[f, 9:15] = wrench + noise[f] if len(noise) else wrench
     F, tau, any_contact = np.zeros(3), np.zeros(3), False
     for f in range(n_feet):
-        w = measured[f]
+        w = rows[f, 9:15].copy()
         fz = w[2]
+        rows[f, 15:17], rows[f, 18] = np.nan, 0.0
         if fz > threshold:
-            contact[f] = True
-            cop[f, 0], cop[f, 1] = -w[4] / fz, w[3] / fz
+            rows[f, 15], rows[f, 16], rows[f, 18] = -w[4] / fz, w[3] / fz, 1.0
             s = sites[f]
             R, o = _matrix(site_xmat[s]), site_xpos[s].copy()
             f_world = R @ w[:3]
@@ -266,7 +278,7 @@ def _feet_kernel(
         zmp[0] = (-tau[1] + ground_z * F[0]) / F[2]
         zmp[1] = (tau[0] + ground_z * F[1]) / F[2]
         zmp[2] = ground_z
-    return force_world, wrench, n_points, measured, cop, contact, zmp
+    return q, v, rows, zmp
 
 
 def zmp_on_ground(
@@ -308,9 +320,17 @@ class Sensors:
         self.config = config or SensorConfig()
         self._rng = np.random.default_rng(self.config.seed)
         self._buffer: deque[State] = deque(maxlen=self.config.delay_ticks + 1)
-        self.last_contacts: dict[str, ContactReading] = {}
-        self._foot_of_geom = foot_lookup(m.ngeom, self.foot_geoms)
-        self._sites = np.array([self.sole_sites[name] for name in self.foot_geoms])
+        self._rows: np.ndarray | None = None  # the last read's, for last_contacts
+        self._last_contacts: dict[str, ContactReading] = {}
+        self._feet = _feet_layout(self.foot_geoms, self.sole_sites, m.ngeom)
+
+    @property
+    def last_contacts(self) -> dict[str, ContactReading]:
+        """The exact readings (before noise) of the last :meth:`read` (of the current tick,
+        whatever the delay), per foot: :func:`foot_contacts`; empty before the first read."""
+        if self._rows is not None:  # built when asked for: the loop records every few ticks
+            self._last_contacts, self._rows = _readings(self.foot_geoms, self._rows), None
+        return self._last_contacts
 
     def read(self, d: mujoco.MjData) -> State:
         """The (possibly delayed and noisy) state; ``last_contacts`` keeps the exact readings.
@@ -320,32 +340,29 @@ class Sensors:
         axes about the sole centre, N and N m), its CoP ``(x, y)`` in the sole frame, m, and
         the contact flag (normal force above ``contact_threshold``); the ZMP is that of the
         feet in contact, world coordinates on ``z = 0``, NaN when none is. All contact forces
-        are read in one compiled call (:func:`_feet_kernel`); with pyramidal friction cones
+        are read in one compiled call (:func:`_read_kernel`); with pyramidal friction cones
         (``<option cone="pyramidal"/>``) each contact's force is first decoded by
         ``mj_contactForce``, slower but the same readings.
         """
-        cfg = self.config
-        q = np.array(d.qpos)
-        v = v_from_qvel(d.qpos, d.qvel)
-        if cfg.noise_q > 0:
-            q[7:] += self._rng.normal(0.0, cfg.noise_q, q.size - 7)
-        if cfg.noise_v > 0:
-            v += self._rng.normal(0.0, cfg.noise_v, v.size)
-        noise = None
-        if cfg.noise_force > 0:  # drawn foot by foot, force then torque
-            noise = np.empty((len(self.foot_geoms), 6))
-            for k in range(len(noise)):
-                noise[k, :3] = self._rng.normal(0.0, cfg.noise_force, 3)
-                noise[k, 3:] = self._rng.normal(0.0, 0.1 * cfg.noise_force, 3)
-        force, wrench, n_points, measured, cop, contact, zmp = _sense_feet(
-            self.m, d, self._foot_of_geom, self._sites, cfg.contact_threshold, noise
-        )
-        self.last_contacts = {
-            name: ContactReading(force[k], wrench[k], int(n_points[k]))
-            for k, name in enumerate(self.foot_geoms)
-        }
+        cfg, rng, n_feet = self.config, self._rng, len(self.foot_geoms)
+        # The noise is drawn in this order: joint angles, velocities, foot by foot.
+        noise_q = rng.normal(0.0, cfg.noise_q, self.m.nq - 7) if cfg.noise_q > 0 else None
+        noise_v = rng.normal(0.0, cfg.noise_v, self.m.nv) if cfg.noise_v > 0 else None
+        noise = _NO_NOISE
+        if cfg.noise_force > 0:  # force then torque
+            noise = np.empty((n_feet, 6))
+            for k in range(n_feet):
+                noise[k, :3] = rng.normal(0.0, cfg.noise_force, 3)
+                noise[k, 3:] = rng.normal(0.0, 0.1 * cfg.noise_force, 3)
+        q, v, rows, zmp = _sense(self.m, d, self._feet, cfg.contact_threshold, noise)
+        if noise_q is not None:
+            q[7:] += noise_q
+        if noise_v is not None:
+            v += noise_v
+        self._rows = rows
+        flags = rows[:, _CONTACT].tolist()
         feet = {
-            name: FootSensor(measured[k], cop[k], bool(contact[k]))
+            name: FootSensor(rows[k, _MEASURED], rows[k, _COP], flags[k] == 1.0)
             for k, name in enumerate(self.foot_geoms)
         }
         self._buffer.append(State(float(d.time), q, v, feet, zmp))
