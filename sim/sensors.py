@@ -52,7 +52,8 @@ class ContactReading:
     Attributes:
         force_world: (3,) total force of the ground on the foot, world axes, N.
         wrench_sole: (6,) ``[force; torque]`` in the sole frame about the sole centre.
-        n_points: number of active contact points.
+        n_points: number of MuJoCo contacts summed (one excluded from the constraints,
+            ``efc_address < 0``, counts with zero force).
     """
 
     force_world: np.ndarray
