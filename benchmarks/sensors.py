@@ -92,23 +92,23 @@ def same_state(a, b) -> bool:
     return a.t == b.t and eq(a.q, b.q) and eq(a.v, b.v) and eq(a.zmp, b.zmp) and feet
 
 
+def _timed(call) -> tuple[float, object]:
+    """The wall time (s) and the result of ``call()``."""
+    t0 = time.perf_counter()
+    result = call()
+    return time.perf_counter() - t0, result
+
+
 def alternated(k: int, first, second) -> tuple[float, float, object, object]:
     """Times (s) and results of ``first()`` and ``second()``, called in that order on even
     ``k``, in the other order on odd ``k``."""
-    clock = time.perf_counter
     if k % 2:
-        t0 = clock()
-        b = second()
-        t1 = clock()
-        a = first()
-        t2 = clock()
-        return t2 - t1, t1 - t0, a, b
-    t0 = clock()
-    a = first()
-    t1 = clock()
-    b = second()
-    t2 = clock()
-    return t1 - t0, t2 - t1, a, b
+        t_b, b = _timed(second)
+        t_a, a = _timed(first)
+    else:
+        t_a, a = _timed(first)
+        t_b, b = _timed(second)
+    return t_a, t_b, a, b
 
 
 def main() -> None:
