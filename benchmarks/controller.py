@@ -6,7 +6,10 @@ and reports per tick the median and 99th percentile (ms) of: the sensors (``sim.
 kinematics (Table I: 3 frames, CoM), model (M, C, G by Table IV, A_G), gait (phase
 machine, preview servo, swing path), feedback (the ZIF, BAC or CMC law), QP build, solve,
 the rest of the controller (task references, contact ramps, diagnostics), the whole tick
-and MuJoCo's ``mj_step``. The ratios are measured in the same run: our kinematics + model
+and MuJoCo's ``mj_step``, then the whole tick's median, p99, p99.9 and maximum against
+:data:`TICK_TARGETS_MS` (on a shared machine a single tick can stall for reasons outside
+the process: the maximum is printed beside the percentiles). The ratios are measured in
+the same run: our kinematics + model
 against Pinocchio computing the same quantities (benchmarks/dynamics.py's set) at the
 ticks' own states on the same tree (coex_ctrl/models/coex.xml), and the tick against ``mj_step``.
 Then the scenario runs as ``coex-sim run`` runs it (trace, metrics and ``.rrd``) for
@@ -63,6 +66,8 @@ PARTS = (
 )
 # The controller's own timing diagnostics (a stance controller has no gait or feedback).
 TIMED = ("kinematics", "model", "gait", "feedback", "build", "solve")
+# The whole tick's targets, ms: median, p99, p99.9 (a 1 kHz loop with headroom).
+TICK_TARGETS_MS = (0.4, 1.0, 2.0)
 
 
 def measure(
@@ -192,6 +197,13 @@ def main() -> None:
             f"{np.median(r['tick']) / np.median(r['mj_step']):.0f}; tick mean "
             f"{1e3 * np.mean(r['tick']):.3f} ms"
         )
+        tick = 1e3 * r["tick"]
+        print(
+            f"{'':13s} whole tick: median {np.median(tick):.3f}, p99 "
+            f"{np.percentile(tick, 99):.3f}, p99.9 {np.percentile(tick, 99.9):.3f}, max "
+            f"{tick.max():.3f} ms, against the targets {TICK_TARGETS_MS[0]:g} / "
+            f"{TICK_TARGETS_MS[1]:g} / {TICK_TARGETS_MS[2]:g} ms (median / p99 / p99.9)"
+        )
         with timed_compiled_calls() as spent:
             timed, _ = measure(run, args.duration, spent)
         ticks, mean = len(timed["tick"]), 1e3 * np.mean(timed["tick"])
@@ -207,8 +219,7 @@ def main() -> None:
             f"{'':13s} compiled work of a tick, kernels + DAQP: median "
             f"{np.median(compiled):.3f}, p99 {np.percentile(compiled, 99):.3f} ms (DAQP "
             f"alone: p99 {1e3 * np.percentile(timed['daqp'], 99):.3f} ms; over 1 ms in "
-            f"{100 * np.mean(compiled > 1.0):.1f} % of the ticks), against the tick's "
-            f"targets of 0.5 ms median and 1 ms p99"
+            f"{100 * np.mean(compiled > 1.0):.1f} % of the ticks)"
         )
     if args.run_duration > 0:
         full = scenario.replace(duration=args.run_duration)
