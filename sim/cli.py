@@ -18,11 +18,10 @@ file, option), nothing run or written.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from dataclasses import replace
 from pathlib import Path
-
-from tqdm import tqdm
 
 from coex_ctrl.models import EXO_XML
 from coex_ctrl.wearer import nominal_wearer, study_wearers, system_mass, write_coupled_mjcf
@@ -49,6 +48,8 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     label = wearer_label(scenario.wearer)
     out = Path(args.log) if args.log else Path("out") / f"{scenario.name}_w{label}"
+    from tqdm import tqdm
+
     bar = tqdm(
         total=round(scenario.duration, 3),
         # The first tick loads the controller's numba kernels from their disk cache, or
@@ -207,7 +208,28 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+# The modules of the simulator's own extra (pyproject.toml, "sim"), which a controller-only
+# install lacks.
+SIM_EXTRA = ("tqdm", "rerun")
+
+
+def _installed(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ImportError:  # a finder that refuses the module
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The ``coex-sim`` command; returns its exit status (module docstring)."""
+    missing = [name for name in SIM_EXTRA if not _installed(name)]
+    if missing:
+        print(
+            f"coex-sim: the simulator's dependencies are not installed ({', '.join(missing)}):"
+            " pip install 'coex-ctrl[sim]'",
+            file=sys.stderr,
+        )
+        return 2
     parser = argparse.ArgumentParser(
         prog="coex-sim",
         description="Co-Ex exoskeleton simulation: scenarios, wearers, validation.",

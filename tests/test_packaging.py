@@ -101,3 +101,40 @@ def test_controller_runs_a_balance_tick_without_the_extras(tmp_path: Path) -> No
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["ok", "8", "coex_ctrl"], done.stdout
+
+
+def test_the_command_without_the_sim_extra_says_what_to_install(tmp_path: Path) -> None:
+    """coex-sim with the sim extra's modules missing exits 2 with one line naming the
+    extra, instead of a traceback."""
+    script = textwrap.dedent(
+        """
+        import sys
+
+
+        class Blocker:
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in ("tqdm", "rerun"):
+                    raise ModuleNotFoundError(f"No module named {name!r}")
+                return None
+
+
+        sys.meta_path.insert(0, Blocker())
+        from sim.cli import main
+
+        sys.exit(main(["check", "none.toml"]))
+        """
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith("coex-sim: the simulator's dependencies are not installed (tqdm, rerun)")
+    assert "pip install 'coex-ctrl[sim]'" in line
