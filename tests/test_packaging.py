@@ -88,17 +88,22 @@ SCRIPT = textwrap.dedent(
 )
 
 
-def test_controller_runs_a_balance_tick_without_the_extras(tmp_path: Path) -> None:
+def _python(script: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """``script`` run by this Python in a fresh process, the checkout importable."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    done = subprocess.run(
-        [sys.executable, "-c", SCRIPT, ",".join(BLOCKED)],
-        cwd=tmp_path,
+    return subprocess.run(
+        [sys.executable, "-c", script, *args],
+        cwd=cwd,
         env=env,
         capture_output=True,
         text=True,
         timeout=600,
     )
+
+
+def test_controller_runs_a_balance_tick_without_the_extras(tmp_path: Path) -> None:
+    done = _python(SCRIPT, ",".join(BLOCKED), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["ok", "8", "coex_ctrl"], done.stdout
 
@@ -124,16 +129,7 @@ def test_the_command_without_the_sim_extra_says_what_to_install(tmp_path: Path) 
         sys.exit(main(["check", "none.toml"]))
         """
     )
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    done = subprocess.run(
-        [sys.executable, "-c", script],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    done = _python(script, cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     (line,) = done.stderr.splitlines()
     assert line.startswith("coex-sim: the simulator's dependencies are not installed (tqdm, rerun)")
