@@ -41,7 +41,7 @@ from numba import njit
 
 from coex_ctrl.kinematics import Kinematics
 
-__all__ = ["WRENCH_CONE_ROWS", "FlatFootContact", "wrench_cone"]
+__all__ = ["WRENCH_CONE_ROWS", "FlatFootContact", "sole_constraints", "wrench_cone"]
 
 WRENCH_CONE_ROWS = 16  # rows of the closed-form cone of a rectangular sole
 
@@ -110,13 +110,28 @@ class FlatFootContact:
         the 16 cone rows of :func:`wrench_cone` as ``-inf <= C w <= 0``, then the normal
         force ``f_min <= f_z <= weight * f_max``. Constant in the sole's axes but for the
         ramp."""
-        C = np.zeros((WRENCH_CONE_ROWS + 1, 6))
-        C[:WRENCH_CONE_ROWS] = wrench_cone(self.half_length, self.half_width, self.mu)
-        C[WRENCH_CONE_ROWS, 2] = 1.0
-        lower = np.full(WRENCH_CONE_ROWS + 1, -np.inf)
-        upper = np.zeros(WRENCH_CONE_ROWS + 1)
-        lower[-1], upper[-1] = self.f_min, self.f_max * self.weight
-        return C, lower, upper
+        return sole_constraints(self.parameters())
+
+    def parameters(self) -> np.ndarray:
+        """(5,) what :func:`sole_constraints` takes: half length, half width (m), ``mu``,
+        ``f_min`` and ``weight * f_max`` (N)."""
+        return np.array(
+            [self.half_length, self.half_width, self.mu, self.f_min, self.f_max * self.weight]
+        )
+
+
+@njit(cache=True)
+def sole_constraints(parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`FlatFootContact.wrench_constraints` from the sole's
+    :meth:`~FlatFootContact.parameters`: ``(C, lower, upper)``, (17, 6), (17,), (17,)."""
+    half_length, half_width, mu, f_min, f_max = parameters
+    C = np.zeros((WRENCH_CONE_ROWS + 1, 6))
+    C[:WRENCH_CONE_ROWS] = wrench_cone(half_length, half_width, mu)
+    C[WRENCH_CONE_ROWS, 2] = 1.0
+    lower = np.full(WRENCH_CONE_ROWS + 1, -np.inf)
+    upper = np.zeros(WRENCH_CONE_ROWS + 1)
+    lower[-1], upper[-1] = f_min, f_max
+    return C, lower, upper
 
 
 @njit(cache=True)

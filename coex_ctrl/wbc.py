@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit
 
 from coex_ctrl import dynamics, hqp, kinematics
-from coex_ctrl.contacts import WRENCH_CONE_ROWS, FlatFootContact
+from coex_ctrl.contacts import WRENCH_CONE_ROWS, FlatFootContact, sole_constraints
 from coex_ctrl.model import RobotModel
 from coex_ctrl.tasks import TaskContext
 
@@ -198,9 +198,7 @@ def _physics_rows(
     tau_limit: np.ndarray,
     qdd_lower: np.ndarray,
     qdd_upper: np.ndarray,
-    cones: np.ndarray,
-    cone_lower: np.ndarray,
-    cone_upper: np.ndarray,
+    soles: np.ndarray,
 ):
     """Level 0's rows (module docstring) in ``x = [v̇; w / U]``: ``(A, b, C, lower,
     upper)``, and the stacked wrench Jacobian ``J_w`` (6 per active sole, nv).
@@ -210,12 +208,11 @@ def _physics_rows(
             ``J̇ v`` (k, 6) and rotations (k, 3, 3).
         held: (k,) which of them physics holds still (not being released).
         qdd_lower, qdd_upper: the joint-limit acceleration bounds over the horizon.
-        cones, cone_lower, cone_upper: (k, 17, 6), (k, 17), (k, 17): each sole's wrench
-            cone and normal-force bound on its wrench (sole axes, N and N m;
-            :meth:`~coex_ctrl.contacts.FlatFootContact.wrench_constraints`).
+        soles: (k, 5) each sole's :meth:`~coex_ctrl.contacts.FlatFootContact.parameters`,
+            for its wrench cone and normal-force bound (:func:`~coex_ctrl.contacts.sole_constraints`).
     """
     k, nv = J.shape[0], M.shape[0]
-    nj, n_w, per = nv - 6, 6 * J.shape[0], cones.shape[1]
+    nj, n_w, per = nv - 6, 6 * J.shape[0], WRENCH_CONE_ROWS + 1
     units = np.empty(n_w)
     Jw = np.empty((n_w, nv))
     for i in range(k):
@@ -255,9 +252,37 @@ def _physics_rows(
     # Wrench cones and normal-force bounds, each sole's on its own wrench.
     for i in range(k):
         rows = 2 * nj + per * i
-        C[rows : rows + per, nv + 6 * i : nv + 6 * i + 6] = cones[i] * units[:6]
-        lower[rows : rows + per], upper[rows : rows + per] = cone_lower[i], cone_upper[i]
+        cone, cone_lower, cone_upper = sole_constraints(soles[i])
+        C[rows : rows + per, nv + 6 * i : nv + 6 * i + 6] = cone * units[:6]
+        lower[rows : rows + per], upper[rows : rows + per] = cone_lower, cone_upper
     return A, b, C, lower, upper, Jw
+
+
+@njit(cache=True)
+def _level_zero(
+    M: np.ndarray,
+    h: np.ndarray,
+    J: np.ndarray,
+    Jdot_v: np.ndarray,
+    R: np.ndarray,
+    held: np.ndarray,
+    v: np.ndarray,
+    sole_damping: float,
+    tau_limit: np.ndarray,
+    qdd_lower: np.ndarray,
+    qdd_upper: np.ndarray,
+    soles: np.ndarray,
+):
+    """Level 0 solved and posed in ``z`` in one call: its equalities' ``x = x0 + Z z``
+    (:func:`reduce`), its inequalities ``lower <= C_z z <= upper`` with their rows'
+    lengths in ``x``, and ``J_w`` (:func:`_physics_rows`, same arguments):
+    ``(x0, Z, C_z, lower, upper, c_norms, J_w)``."""
+    A, b, C, lower, upper, Jw = _physics_rows(
+        M, h, J, Jdot_v, R, held, v, sole_damping, tau_limit, qdd_lower, qdd_upper, soles
+    )
+    x0, Z = reduce(A, b)
+    Cz, shift, c_norms = _reduced(C, np.zeros(len(C)), x0, Z)
+    return x0, Z, Cz, lower + shift, upper + shift, c_norms, Jw
 
 
 @njit(cache=True)
@@ -320,34 +345,36 @@ class WholeBodyQP:
     ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         """Level 0's rows in ``x``, ``(A, b, C, lower, upper)``, and the stacked wrench
         Jacobian ``J_w`` (6 per active sole, nv), in one compiled call."""
-        nv = self.model.nv
+        *rows, Jw = _physics_rows(*self._physics_arguments(M, h, kin, q, v, active))
+        return tuple(rows), Jw
+
+    def _physics_arguments(
+        self,
+        M: np.ndarray,
+        h: np.ndarray,
+        kin: kinematics.Kinematics,
+        q: np.ndarray,
+        v: np.ndarray,
+        active: list[str],
+    ) -> tuple:
+        """What :func:`_physics_rows` and :func:`_level_zero` take, for the soles
+        ``active``."""
         contacts = [self.contacts[c] for c in active]
-        J = np.empty((len(active), 6, nv))
-        Jdot_v, R = np.empty((len(active), 6)), np.empty((len(active), 3, 3))
-        for i, c in enumerate(active):
-            J[i], Jdot_v[i], R[i] = kin.J[c], kin.Jdot_v[c], kin.rot[c]
-        cones = np.empty((len(active), WRENCH_CONE_ROWS + 1, 6))
-        lower, upper = np.empty((2, len(active), WRENCH_CONE_ROWS + 1))
-        for i, c in enumerate(contacts):
-            cones[i], lower[i], upper[i] = c.wrench_constraints()
         T, q_j, qd_j = self.horizon, q[7:], v[6:]
-        *rows, Jw = _physics_rows(
+        return (
             M,
             h,
-            J,
-            Jdot_v,
-            R,
+            np.array([kin.J[c] for c in active]).reshape(len(active), 6, self.model.nv),
+            np.array([kin.Jdot_v[c] for c in active]).reshape(len(active), 6),
+            np.array([kin.rot[c] for c in active]).reshape(len(active), 3, 3),
             np.array([not c.releasing for c in contacts], dtype=np.bool_),
             v,
             self.sole_damping,
             self.model.tau_limit,
             2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2,
             2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2,
-            cones,
-            lower,
-            upper,
+            np.array([c.parameters() for c in contacts]).reshape(len(active), 5),
         )
-        return tuple(rows), Jw
 
     def solve(
         self,
@@ -379,31 +406,27 @@ class WholeBodyQP:
         h = terms.C @ v + terms.G
         t1 = time.perf_counter()
         active = [name for name, c in self.contacts.items() if c.weight > 0.0]
-        (A0, b0, C0, lower0, upper0), Jw = self.physics_level(M, h, kin, q, v, active)
-        x0, Z = reduce(A0, b0)
-        C0z, shift, c_norms = _reduced(C0, np.zeros(len(C0)), x0, Z)
-        built = [
-            hqp.Level(
-                C=C0z, lower=lower0 + shift, upper=upper0 + shift, name="physics",
-                c_norms=c_norms,
-            )
-        ]  # fmt: skip
+        x0, Z, C0, lower0, upper0, c_norms, Jw = _level_zero(
+            *self._physics_arguments(M, h, kin, q, v, active)
+        )
         ctx = TaskContext(model, q, v, kin, 6 * len(active), centroidal, FORCE_UNIT, MOMENT_UNIT)
         rows = [task.equations(ctx) for level in levels for task in level.tasks]
         if rows:  # every task row reduced at once, then cut into the levels
             A, b = np.vstack([a for a, _ in rows]), np.concatenate([b for _, b in rows])
             Az, bz, a_norms = _reduced(A, b, x0, Z)
+        else:
+            Az, bz, a_norms = np.zeros((0, Z.shape[1])), np.zeros(0), np.zeros(0)
+        # Level 0 holds the inequality rows, the task levels the equality rows.
         ends = np.cumsum([0] + [len(b) for _, b in rows])
-        ends = ends[np.cumsum([0] + [len(lv.tasks) for lv in levels])]
-        for level, i0, i1 in zip(levels, ends[:-1], ends[1:], strict=True):
-            built.append(
-                hqp.Level(
-                    Az[i0:i1], bz[i0:i1], name=level.name, damping=level.damping,
-                    a_norms=a_norms[i0:i1],
-                )
-            )  # fmt: skip
+        a_rows = np.concatenate(([0], ends[np.cumsum([0] + [len(lv.tasks) for lv in levels])]))
+        c_rows = np.full(len(levels) + 2, len(C0))
+        c_rows[0] = 0
+        stacked = (Az, bz, C0, lower0, upper0, a_rows, c_rows)
+        dampings = np.array([0.0] + [level.damping for level in levels])
         t2 = time.perf_counter()
-        result = hqp.solve(built, self.solver, self.budget, start)
+        result = hqp.solve_stacked(
+            stacked, (a_norms, c_norms), dampings, self.solver, self.budget, start
+        )
         t3 = time.perf_counter()
         nv = model.nv
         x = x0 + Z @ result.x
@@ -416,7 +439,7 @@ class WholeBodyQP:
             vdot=vdot,
             wrenches=wrenches,
             hqp=result,
-            level_names=[lv.name for lv in built],
+            level_names=["physics"] + [level.name for level in levels],
             timings={"model": t1 - t0, "build": t2 - t1, "solve": t3 - t2},
             kin=kin,
             h=h,

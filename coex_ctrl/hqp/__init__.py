@@ -107,7 +107,16 @@ from coex_ctrl.hqp.levels import (  # noqa: F401 (the tolerances, re-exported)
 )
 from coex_ctrl.hqp.native import _solve_daqp_native
 
-__all__ = ["DEFAULT_BUDGET", "SOLVERS", "Budget", "HQPResult", "Level", "LevelResidual", "solve"]
+__all__ = [
+    "DEFAULT_BUDGET",
+    "SOLVERS",
+    "Budget",
+    "HQPResult",
+    "Level",
+    "LevelResidual",
+    "solve",
+    "solve_stacked",
+]
 
 SOLVERS = ("daqp", "cascade:daqp", "cascade:osqp", "cascade:proxqp")
 
@@ -173,19 +182,98 @@ def solve(
         parts = _split(stacked)
         bad = next(lv for lv, p in zip(levels, parts, strict=True) if not _well_formed(*p))
         raise ValueError(f"level {bad.name!r}: A, b and C must be finite, bounds not NaN")
-    if solver == "daqp" and any(level.damping > 0 for level in levels):
+    dampings = np.array([level.damping for level in levels], dtype=float)
+    if solver == "daqp" and np.any(dampings > 0):
         raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
+    return _solve(stacked, _row_norms(levels, stacked), dampings, solver, budget, start)
+
+
+def solve_stacked(
+    stacked: tuple,
+    norms: tuple[np.ndarray, np.ndarray],
+    dampings: np.ndarray,
+    solver: str = "cascade:daqp",
+    budget: Budget = DEFAULT_BUDGET,
+    start: float | None = None,
+) -> HQPResult:
+    """:func:`solve` on levels already stacked in arrays, for a caller that assembles its
+    rows every tick (:mod:`coex_ctrl.wbc`): no :class:`Level` is built.
+
+    Args:
+        stacked: ``(A, b, C, lower, upper, a_rows, c_rows)``: every level's equality rows
+            ``A`` (m, n) with ``b`` (m,) and inequality rows ``C`` (p, n) with bounds
+            ``lower``, ``upper`` (p,; ``±inf`` for no bound), float arrays, level k's rows
+            ``a_rows[k]:a_rows[k + 1]`` and ``c_rows[k]:c_rows[k + 1]`` (int64 offsets,
+            one more than the levels, from 0).
+        norms: ``(a_norms, c_norms)``, the length each row is normalised by (m,) and (p,)
+            (:attr:`Level.a_norms`; a row's own length for a level not reduced).
+        dampings: (levels,) each level's λ (:attr:`Level.damping`).
+        solver, budget, start: as in :func:`solve`.
+
+    Returns:
+        As :func:`solve`.
+
+    Raises:
+        ValueError: an unknown ``solver``; offsets, norms or dampings that do not match
+            the rows (what was expected is in the message); non-finite A, b or C, or NaN
+            bounds; a damped level given to ``"daqp"``.
+        ImportError: as in :func:`solve`.
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; expected one of {list(SOLVERS)}")
+    A, b, C, lower, upper = (np.asarray(part, dtype=float) for part in stacked[:5])
+    a_rows, c_rows = (np.asarray(part, dtype=np.int64) for part in stacked[5:])
+    a_norms, c_norms = (np.asarray(part, dtype=float) for part in norms)
+    dampings = np.asarray(dampings, dtype=float)
+    stacked, norms = (A, b, C, lower, upper, a_rows, c_rows), (a_norms, c_norms)
+    n_levels = len(a_rows) - 1
+    if n_levels < 1 or len(c_rows) != n_levels + 1 or len(dampings) != n_levels:
+        raise ValueError(
+            f"a_rows has {len(a_rows)} offsets, c_rows {len(c_rows)}, dampings "
+            f"{len(dampings)} entries: expected levels + 1, levels + 1 and levels (levels >= 1)"
+        )
+    if A.ndim != 2 or C.ndim != 2 or A.shape[1] != C.shape[1] or (a_rows[0], a_rows[-1], c_rows[0], c_rows[-1]) != (
+        0, len(b), 0, len(lower)
+    ):  # fmt: skip
+        raise ValueError(
+            f"A {A.shape}, b ({len(b)},), C {C.shape}, bounds ({len(lower)},): expected "
+            "2-D A and C with the same columns, offsets from 0 to their row counts"
+        )
+    if (A.shape[0], len(upper), a_norms.shape, c_norms.shape) != (
+        len(b), len(lower), (len(b),), (len(lower),)
+    ):  # fmt: skip
+        raise ValueError(
+            f"A has {A.shape[0]} rows, b {len(b)}, lower {len(lower)}, upper {len(upper)}, "
+            f"a_norms {a_norms.shape}, c_norms {c_norms.shape}: expected one per row"
+        )
+    if not _well_formed(A, b, C, lower, upper):
+        bad = next(k for k, p in enumerate(_split(stacked)) if not _well_formed(*p))
+        raise ValueError(f"level {bad}: A, b and C must be finite, bounds not NaN")
+    if solver == "daqp" and np.any(dampings > 0):
+        raise ValueError("damped levels need a cascade back-end (cascade:daqp, ...)")
+    return _solve(stacked, norms, dampings, solver, budget, start)
+
+
+def _solve(
+    stacked: tuple,
+    norms: tuple[np.ndarray, np.ndarray],
+    dampings: np.ndarray,
+    solver: str,
+    budget: Budget,
+    start: float | None,
+) -> HQPResult:
+    """The checked hierarchy solved by ``solver``: :func:`solve`'s result."""
+    n = stacked[0].shape[1]
     if solver in ("cascade:osqp", "cascade:proxqp"):
         _qpsolvers()  # an ImportError naming the extra now, not at the first level's QP
     t0 = time.perf_counter()
     work = _Work(budget, t0 if start is None else start)
     skipped = over = ()
     try:
-        unit = _unit_rows(stacked, *_row_norms(levels, stacked))
+        unit = _unit_rows(stacked, *norms)
         if solver == "daqp":
             x, status = _solve_daqp_native(_split(unit), n)
         else:
-            dampings = [level.damping for level in levels]
             # _qp as this module holds it: tests replace hqp._qp to count or fail the QPs.
             x, status, skipped, over = _solve_cascade(
                 unit, dampings, n, solver.split(":", 1)[1], _qp, work
