@@ -49,6 +49,10 @@ class Kinematics:
         com: (3,) centre of mass in world, m.
         J_com: (3, nv) CoM Jacobian, world axes.
         Jdot_v_com: (3,) ``J̇_com v``, world axes, m/s^2.
+        names: the frames, in the order of ``J_frames`` and ``rot_frames``.
+        J_frames: (k, 6, nv) the frames' Jacobians stacked (``J``'s entries are views of it).
+        Jdot_v_frames: (k, 6) their ``J̇ v`` stacked (``Jdot_v``'s views).
+        rot_frames: (k, 3, 3) their rotations stacked (``rot``'s views).
     """
 
     pos: dict[str, np.ndarray]
@@ -58,6 +62,10 @@ class Kinematics:
     com: np.ndarray
     J_com: np.ndarray
     Jdot_v_com: np.ndarray
+    names: tuple[str, ...] = ()
+    J_frames: np.ndarray | None = None
+    Jdot_v_frames: np.ndarray | None = None
+    rot_frames: np.ndarray | None = None
 
 
 def tree(model: RobotModel) -> tuple:
@@ -226,6 +234,10 @@ def compute(
         dict(zip(names, J, strict=True)),
         dict(zip(names, Jdot_v, strict=True)),
         *_com(links, model.mass, model.com),
+        names,
+        J,
+        Jdot_v,
+        rot,
     )
 
 

@@ -256,11 +256,21 @@ class WrenchRegularizationTask:
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
         n_w = ctx.n_wrench
         A = np.eye(n_w, ctx.model.nv + n_w, k=ctx.model.nv)
-        units = np.tile([ctx.force_unit] * 3 + [ctx.moment_unit] * 3, n_w // 6)
+        units = _wrench_units(n_w // 6, ctx.force_unit, ctx.moment_unit)
         if self.reference is not None:
             return A, np.asarray(self.reference, dtype=float) / units
-        share = ctx.model.total_mass * -ctx.model.gravity[2] / max(n_w // 6, 1)
-        return A, np.tile([0.0, 0.0, share, 0.0, 0.0, 0.0], n_w // 6) / units
+        even = np.zeros(n_w)
+        even[2::6] = ctx.model.total_mass * -ctx.model.gravity[2] / max(n_w // 6, 1)
+        return A, even / units
+
+
+@functools.cache
+def _wrench_units(n_soles: int, force_unit: float, moment_unit: float) -> np.ndarray:
+    """The units of ``n_soles`` wrenches' variables, ``[force_unit] * 3 + [moment_unit] *
+    3`` each (shared and read-only)."""
+    units = np.tile([force_unit] * 3 + [moment_unit] * 3, n_soles)
+    units.flags.writeable = False
+    return units
 
 
 @dataclass

@@ -189,28 +189,36 @@ def reduce(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _physics_rows(
     M: np.ndarray,
     h: np.ndarray,
-    J: np.ndarray,
-    Jdot_v: np.ndarray,
-    R: np.ndarray,
+    J_frames: np.ndarray,
+    Jdot_v_frames: np.ndarray,
+    rot_frames: np.ndarray,
+    soles: np.ndarray,
     held: np.ndarray,
+    q: np.ndarray,
     v: np.ndarray,
     sole_damping: float,
     tau_limit: np.ndarray,
-    qdd_lower: np.ndarray,
-    qdd_upper: np.ndarray,
-    soles: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    horizon: float,
+    parameters: np.ndarray,
 ):
     """Level 0's rows (module docstring) in ``x = [v̇; w / U]``: ``(A, b, C, lower,
     upper)``, and the stacked wrench Jacobian ``J_w`` (6 per active sole, nv).
 
     Args:
-        J, Jdot_v, R: the k active soles' world-aligned Jacobians (k, 6, nv), biases
-            ``J̇ v`` (k, 6) and rotations (k, 3, 3).
+        J_frames, Jdot_v_frames, rot_frames: the tick's frames' world-aligned Jacobians
+            (f, 6, nv), biases ``J̇ v`` (f, 6) and rotations (f, 3, 3)
+            (:class:`~coex_ctrl.kinematics.Kinematics`).
+        soles: (k,) the k active soles' indices among those frames.
         held: (k,) which of them physics holds still (not being released).
-        qdd_lower, qdd_upper: the joint-limit acceleration bounds over the horizon.
-        soles: (k, 5) each sole's :meth:`~coex_ctrl.contacts.FlatFootContact.parameters`,
-            for its wrench cone and normal-force bound (:func:`~coex_ctrl.contacts.sole_constraints`).
+        q_lower, q_upper, horizon: the joint limits (rad) and the horizon ``T`` (s) of
+            their acceleration bounds, ``q + q̇ T + ½ q̈ T²`` within range.
+        parameters: (k, 5) each sole's
+            :meth:`~coex_ctrl.contacts.FlatFootContact.parameters`, for its wrench cone and
+            normal-force bound (:func:`~coex_ctrl.contacts.sole_constraints`).
     """
+    J, Jdot_v, R = J_frames[soles], Jdot_v_frames[soles], rot_frames[soles]
     k, nv = J.shape[0], M.shape[0]
     nj, n_w, per = nv - 6, 6 * J.shape[0], WRENCH_CONE_ROWS + 1
     units = np.empty(n_w)
@@ -248,11 +256,13 @@ def _physics_rows(
     # Joint limits over the horizon T: q + q̇ T + ½ q̈ T² within range.
     for i in range(nj):
         C[nj + i, 6 + i] = 1.0
-    lower[nj : 2 * nj], upper[nj : 2 * nj] = qdd_lower, qdd_upper
+    T, q_j, qd_j = horizon, q[7:], v[6:]
+    lower[nj : 2 * nj] = 2.0 * (q_lower - q_j - qd_j * T) / T**2
+    upper[nj : 2 * nj] = 2.0 * (q_upper - q_j - qd_j * T) / T**2
     # Wrench cones and normal-force bounds, each sole's on its own wrench.
     for i in range(k):
         rows = 2 * nj + per * i
-        cone, cone_lower, cone_upper = sole_constraints(soles[i])
+        cone, cone_lower, cone_upper = sole_constraints(parameters[i])
         C[rows : rows + per, nv + 6 * i : nv + 6 * i + 6] = cone * units[:6]
         lower[rows : rows + per], upper[rows : rows + per] = cone_lower, cone_upper
     return A, b, C, lower, upper, Jw
@@ -262,24 +272,28 @@ def _physics_rows(
 def _level_zero(
     M: np.ndarray,
     h: np.ndarray,
-    J: np.ndarray,
-    Jdot_v: np.ndarray,
-    R: np.ndarray,
+    J_frames: np.ndarray,
+    Jdot_v_frames: np.ndarray,
+    rot_frames: np.ndarray,
+    soles: np.ndarray,
     held: np.ndarray,
+    q: np.ndarray,
     v: np.ndarray,
     sole_damping: float,
     tau_limit: np.ndarray,
-    qdd_lower: np.ndarray,
-    qdd_upper: np.ndarray,
-    soles: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    horizon: float,
+    parameters: np.ndarray,
 ):
     """Level 0 solved and posed in ``z`` in one call: its equalities' ``x = x0 + Z z``
     (:func:`reduce`), its inequalities ``lower <= C_z z <= upper`` with their rows'
     lengths in ``x``, and ``J_w`` (:func:`_physics_rows`, same arguments):
     ``(x0, Z, C_z, lower, upper, c_norms, J_w)``."""
     A, b, C, lower, upper, Jw = _physics_rows(
-        M, h, J, Jdot_v, R, held, v, sole_damping, tau_limit, qdd_lower, qdd_upper, soles
-    )
+        M, h, J_frames, Jdot_v_frames, rot_frames, soles, held, q, v, sole_damping, tau_limit,
+        q_lower, q_upper, horizon, parameters,
+    )  # fmt: skip
     x0, Z = reduce(A, b)
     Cz, shift, c_norms = _reduced(C, np.zeros(len(C)), x0, Z)
     return x0, Z, Cz, lower + shift, upper + shift, c_norms, Jw
@@ -360,19 +374,22 @@ class WholeBodyQP:
         """What :func:`_physics_rows` and :func:`_level_zero` take, for the soles
         ``active``."""
         contacts = [self.contacts[c] for c in active]
-        T, q_j, qd_j = self.horizon, q[7:], v[6:]
+        model = self.model
         return (
             M,
             h,
-            np.array([kin.J[c] for c in active]).reshape(len(active), 6, self.model.nv),
-            np.array([kin.Jdot_v[c] for c in active]).reshape(len(active), 6),
-            np.array([kin.rot[c] for c in active]).reshape(len(active), 3, 3),
+            kin.J_frames,
+            kin.Jdot_v_frames,
+            kin.rot_frames,
+            np.array([kin.names.index(c) for c in active], dtype=np.int64),
             np.array([not c.releasing for c in contacts], dtype=np.bool_),
+            q,
             v,
             self.sole_damping,
-            self.model.tau_limit,
-            2.0 * (self.model.q_lower - q_j - qd_j * T) / T**2,
-            2.0 * (self.model.q_upper - q_j - qd_j * T) / T**2,
+            model.tau_limit,
+            model.q_lower,
+            model.q_upper,
+            self.horizon,
             np.array([c.parameters() for c in contacts]).reshape(len(active), 5),
         )
 

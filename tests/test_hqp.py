@@ -35,6 +35,7 @@ from hqp_reference import (
     InstanceSet,
     cascade_reference,
     is_well_posed,
+    level_parts,
     level_residuals,
     n_variables,
     random_level,
@@ -510,6 +511,52 @@ def test_unknown_solver_raises_value_error() -> None:
     """A back-end name outside SOLVERS raises ValueError."""
     with pytest.raises(ValueError, match="unknown solver"):
         hqp.solve([Level(I2, np.ones(2))], "cascade:gurobi")
+
+
+def _stack(levels: list[Level]) -> tuple[tuple, tuple, np.ndarray]:
+    """``levels`` as :func:`hqp.solve_stacked` takes them, written out independently of
+    the solver's own stacking: rows, their lengths, dampings."""
+    n = n_variables(levels)
+    parts = [level_parts(level, n) for level in levels]
+    A, b, C, lower, upper = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    A, C = A.reshape(-1, n), C.reshape(-1, n)
+    a_rows = np.cumsum([0] + [len(p[1]) for p in parts])
+    c_rows = np.cumsum([0] + [len(p[3]) for p in parts])
+    norms = (np.linalg.norm(A, axis=1), np.linalg.norm(C, axis=1))
+    dampings = np.array([level.damping for level in levels])
+    return (A, b, C, lower, upper, a_rows, c_rows), norms, dampings
+
+
+@pytest.mark.parametrize("backend", ["cascade:daqp", "daqp"])
+def test_stacked_rows_solve_as_the_levels_do(inequality_set: InstanceSet, backend: str) -> None:
+    """:func:`hqp.solve_stacked` on the levels' rows stacked by hand gives :func:`hqp.solve`'s
+    solution, status and residuals bit for bit, on every random hierarchy."""
+    for instance in inequality_set.instances:
+        expected = hqp.solve(instance.levels, backend)
+        result = hqp.solve_stacked(*_stack(instance.levels), backend)
+        np.testing.assert_array_equal(result.x, expected.x)
+        assert result.status == expected.status
+        assert result.residuals == expected.residuals
+
+
+STACK_ERRORS = {
+    "offsets past the rows": (lambda s: (s[0], s[1], s[2], s[3], s[4], s[5] + 1, s[6]), "offsets"),
+    "a bound missing": (lambda s: (s[0], s[1], s[2], s[3], s[4][:-1], s[5], s[6]), "one per row"),
+    "columns differ": (lambda s: (s[0][:, :-1], *s[1:]), "same columns"),
+    "levels disagree": (lambda s: (*s[:5], s[5], s[6][:-1]), r"levels \+ 1"),
+    "a NaN row": (lambda s: (s[0] * np.nan, *s[1:]), "level 0: A, b and C must be finite"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(STACK_ERRORS))
+def test_malformed_stacked_rows_raise_value_error(case: str) -> None:
+    """Stacked rows whose offsets, bounds, columns or values do not fit raise ValueError
+    saying what was expected."""
+    levels = [Level(I2, [1.0, 2.0], C=np.ones((1, 2)), upper=[1.0]), Level(I2, [0.0, 0.0])]
+    stacked, norms, dampings = _stack(levels)
+    change, message = STACK_ERRORS[case]
+    with pytest.raises(ValueError, match=message):
+        hqp.solve_stacked(change(stacked), norms, dampings)
 
 
 # A hierarchy the cascade cannot solve by least squares alone (the step breaks x1 + x2 <= 1).

@@ -164,6 +164,22 @@ def test_compute_with_a_frame_subset_returns_those_frames_unchanged(case: Case) 
         assert_close(kin.com, full.com, 1e-14, "com")
 
 
+def test_stacked_frame_arrays_hold_the_named_frames_in_order(case: Case) -> None:
+    """``names``, ``J_frames``, ``Jdot_v_frames`` and ``rot_frames``: frame k of the
+    stacked arrays is the dicts' entry for ``names[k]``, bit for bit."""
+    from coex_ctrl import kinematics
+
+    names = case.ours.frame_names
+    subset = [names[-1], names[0]]
+    q, v, _ = case.states[0]
+    kin = kinematics.compute(case.ours, q, v, frames=subset)
+    assert kin.names == tuple(subset)
+    for k, name in enumerate(subset):
+        np.testing.assert_array_equal(kin.J_frames[k], kin.J[name])
+        np.testing.assert_array_equal(kin.Jdot_v_frames[k], kin.Jdot_v[name])
+        np.testing.assert_array_equal(kin.rot_frames[k], kin.rot[name])
+
+
 # -------------------------------------------------------------------- CoM
 
 

@@ -232,9 +232,8 @@ def solve_stacked(
             f"a_rows has {len(a_rows)} offsets, c_rows {len(c_rows)}, dampings "
             f"{len(dampings)} entries: expected levels + 1, levels + 1 and levels (levels >= 1)"
         )
-    if A.ndim != 2 or C.ndim != 2 or A.shape[1] != C.shape[1] or (a_rows[0], a_rows[-1], c_rows[0], c_rows[-1]) != (
-        0, len(b), 0, len(lower)
-    ):  # fmt: skip
+    offsets = (a_rows[0], a_rows[-1], c_rows[0], c_rows[-1])
+    if A.ndim != 2 or C.ndim != 2 or A.shape[1] != C.shape[1] or offsets != (0, len(b), 0, len(C)):
         raise ValueError(
             f"A {A.shape}, b ({len(b)},), C {C.shape}, bounds ({len(lower)},): expected "
             "2-D A and C with the same columns, offsets from 0 to their row counts"
