@@ -26,6 +26,8 @@ kernels take the model's tree as arrays (:func:`tree`) and read like the table.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +36,31 @@ from numba import njit
 from coex_ctrl.model import HINGE, RobotModel
 from coex_ctrl.spatial import cross, quat_to_rot, rotation_about, skew
 
-__all__ = ["Kinematics", "compute", "jcalc", "link_placements", "tree"]
+__all__ = ["FrameMap", "Kinematics", "compute", "jcalc", "link_placements", "tree"]
+
+
+class FrameMap(Mapping):
+    """Frame name -> its row of an array stacked in the order of ``names`` (a view): what
+    :class:`Kinematics` gives per frame, without a dict built every tick."""
+
+    __slots__ = ("_array", "_index")
+
+    def __init__(self, index: dict[str, int], array: np.ndarray) -> None:
+        self._index, self._array = index, array
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._array[self._index[name]]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+
+@functools.cache
+def _frame_index(names: tuple[str, ...]) -> dict[str, int]:
+    return {name: k for k, name in enumerate(names)}
 
 
 @dataclass(frozen=True)
@@ -55,10 +81,10 @@ class Kinematics:
         rot_frames: (k, 3, 3) their rotations stacked (``rot``'s views).
     """
 
-    pos: dict[str, np.ndarray]
-    rot: dict[str, np.ndarray]
-    J: dict[str, np.ndarray]
-    Jdot_v: dict[str, np.ndarray]
+    pos: Mapping[str, np.ndarray]
+    rot: Mapping[str, np.ndarray]
+    J: Mapping[str, np.ndarray]
+    Jdot_v: Mapping[str, np.ndarray]
     com: np.ndarray
     J_com: np.ndarray
     Jdot_v_com: np.ndarray
@@ -226,19 +252,41 @@ def compute(
     q = model.check_q(q)
     v = model.check_vector(v, "v", model.nv)
     names = tuple(model.frames if frames is None else frames)
-    links = _table_one(tree(model), q, v)
-    pos, rot, J, Jdot_v = _frames(links, *model.frame_arrays(names))
+    pos, rot, J, Jdot_v, *com = _kinematics(
+        tree(model), q, v, *model.frame_arrays(names), model.mass, model.com
+    )
+    index = _frame_index(names)
     return Kinematics(
-        dict(zip(names, pos, strict=True)),
-        dict(zip(names, rot, strict=True)),
-        dict(zip(names, J, strict=True)),
-        dict(zip(names, Jdot_v, strict=True)),
-        *_com(links, model.mass, model.com),
+        FrameMap(index, pos),
+        FrameMap(index, rot),
+        FrameMap(index, J),
+        FrameMap(index, Jdot_v),
+        *com,
         names,
         J,
         Jdot_v,
         rot,
     )
+
+
+@njit(cache=True)
+def _kinematics(
+    tree: tuple,
+    q: np.ndarray,
+    v: np.ndarray,
+    link: np.ndarray,
+    rotation: np.ndarray,
+    position: np.ndarray,
+    mass: np.ndarray,
+    com: np.ndarray,
+) -> tuple:
+    """:func:`compute` in one compiled call: Table I's pass (:func:`_table_one`), the
+    frames (:func:`_frames`) and the CoM (:func:`_com`): ``(pos, rot, J, Jdot_v, com,
+    J_com, Jdot_v_com)``."""
+    links = _table_one(tree, q, v)
+    pos, rot, J, Jdot_v = _frames(links, link, rotation, position)
+    c, J_com, Jdot_v_com = _com(links, mass, com)
+    return pos, rot, J, Jdot_v, c, J_com, Jdot_v_com
 
 
 @njit(cache=True)

@@ -38,6 +38,7 @@ __all__ = [
     "TaskContext",
     "WrenchRegularizationTask",
     "axis_mask",
+    "wrench_units",
 ]
 
 
@@ -256,7 +257,7 @@ class WrenchRegularizationTask:
     def equations(self, ctx: TaskContext) -> tuple[np.ndarray, np.ndarray]:
         n_w = ctx.n_wrench
         A = np.eye(n_w, ctx.model.nv + n_w, k=ctx.model.nv)
-        units = _wrench_units(n_w // 6, ctx.force_unit, ctx.moment_unit)
+        units = wrench_units(n_w // 6, ctx.force_unit, ctx.moment_unit)
         if self.reference is not None:
             return A, np.asarray(self.reference, dtype=float) / units
         even = np.zeros(n_w)
@@ -265,7 +266,7 @@ class WrenchRegularizationTask:
 
 
 @functools.cache
-def _wrench_units(n_soles: int, force_unit: float, moment_unit: float) -> np.ndarray:
+def wrench_units(n_soles: int, force_unit: float, moment_unit: float) -> np.ndarray:
     """The units of ``n_soles`` wrenches' variables, ``[force_unit] * 3 + [moment_unit] *
     3`` each (shared and read-only)."""
     units = np.tile([force_unit] * 3 + [moment_unit] * 3, n_soles)

@@ -45,7 +45,7 @@ from numba import njit
 from coex_ctrl import dynamics, hqp, kinematics
 from coex_ctrl.contacts import WRENCH_CONE_ROWS, FlatFootContact, sole_constraints
 from coex_ctrl.model import RobotModel
-from coex_ctrl.tasks import TaskContext
+from coex_ctrl.tasks import TaskContext, wrench_units
 
 __all__ = [
     "FORCE_UNIT",
@@ -60,7 +60,6 @@ __all__ = [
 
 FORCE_UNIT = 1000.0  # N per unit of a wrench's force variable
 MOMENT_UNIT = 100.0  # N m per unit of a wrench's moment variable
-_WRENCH_UNITS = np.array([FORCE_UNIT] * 3 + [MOMENT_UNIT] * 3)
 
 
 class Task(Protocol):
@@ -448,7 +447,7 @@ class WholeBodyQP:
         nv = model.nv
         x = x0 + Z @ result.x
         vdot = x[:nv]
-        w = np.tile(_WRENCH_UNITS, len(active)) * x[nv:]
+        w = wrench_units(len(active), FORCE_UNIT, MOMENT_UNIT) * x[nv:]
         tau = M[6:] @ vdot + h[6:] - Jw[:, 6:].T @ w
         wrenches = {c: w[6 * k : 6 * (k + 1)] for k, c in enumerate(active)}
         return WBCResult(

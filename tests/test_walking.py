@@ -183,7 +183,7 @@ def test_touchdown_needs_the_sole_near_its_footprint(when: str, offset: float, l
     controller.phases.swinging = step.side
     fraction = {"quarter": 0.25, "mid": 0.6, "late": 1.05}[when]
     t = step.t_liftoff + fraction * (step.t_touchdown - step.t_liftoff)
-    kin.pos[sole] = np.array([*(step.position + [-offset, 0.0]), kin.pos[sole][2]])
+    kin.pos[sole][:2] = step.position + [-offset, 0.0]  # the sole moved, its height kept
     touching = FootSensor(np.zeros(6), np.zeros(2), True)
     state = SimpleNamespace(feet={"l_sole": touching, "r_sole": touching})
     controller.phases.update(t, state, kin)
