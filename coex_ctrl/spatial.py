@@ -39,21 +39,21 @@ __all__ = [
 @njit(cache=True)
 def skew(r: np.ndarray) -> np.ndarray:
     """The 3 x 3 matrix ``s(r)`` with ``s(r) @ x == np.cross(r, x)`` (the seed's ``s(·)``)."""
-    return np.array(
-        [
-            [0.0, -r[2], r[1]],
-            [r[2], 0.0, -r[0]],
-            [-r[1], r[0], 0.0],
-        ]
-    )
+    S = np.empty((3, 3))
+    S[0, 0], S[0, 1], S[0, 2] = 0.0, -r[2], r[1]
+    S[1, 0], S[1, 1], S[1, 2] = r[2], 0.0, -r[0]
+    S[2, 0], S[2, 1], S[2, 2] = -r[1], r[0], 0.0
+    return S
 
 
 @njit(cache=True)
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a × b`` of two 3-vectors (``np.cross`` costs several times more on 3-vectors)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+    c = np.empty(3)
+    c[0] = a[1] * b[2] - a[2] * b[1]
+    c[1] = a[2] * b[0] - a[0] * b[2]
+    c[2] = a[0] * b[1] - a[1] * b[0]
+    return c
 
 
 @njit(cache=True)
@@ -66,13 +66,11 @@ def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     x, y, z = axis
     c, s = np.cos(angle), np.sin(angle)
     t = 1.0 - c
-    return np.array(
-        [
-            [c + t * x * x, t * x * y - s * z, t * x * z + s * y],
-            [t * x * y + s * z, c + t * y * y, t * y * z - s * x],
-            [t * x * z - s * y, t * y * z + s * x, c + t * z * z],
-        ]
-    )
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = c + t * x * x, t * x * y - s * z, t * x * z + s * y
+    R[1, 0], R[1, 1], R[1, 2] = t * x * y + s * z, c + t * y * y, t * y * z - s * x
+    R[2, 0], R[2, 1], R[2, 2] = t * x * z - s * y, t * y * z + s * x, c + t * z * z
+    return R
 
 
 @njit(cache=True)
@@ -98,13 +96,11 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
 def quat_to_rot(quat: np.ndarray) -> np.ndarray:
     """Rotation matrix (world <- body) of a unit quaternion in MuJoCo's order ``w x y z``."""
     w, x, y, z = quat
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
 
 
 @njit(cache=True)
