@@ -29,17 +29,7 @@ from numba import njit
 
 from coex_ctrl.kinematics import _jcalc, link_placements, tree
 from coex_ctrl.model import HINGE, RobotModel
-from coex_ctrl.spatial import (
-    crf,
-    crm,
-    cross,
-    mat_mul,
-    mat_mul_add,
-    mat_tmul_add,
-    plucker,
-    quat_to_rot,
-    skew,
-)
+from coex_ctrl.spatial import crf, crm, cross, plucker, quat_to_rot, skew
 
 __all__ = [
     "AllTerms",
@@ -121,23 +111,14 @@ def _forward_pass(
         X = plucker(E.T.copy(), r)  # line 5: ^iX_λ(i) = X_J X_T(i)
         Xup[i] = X
         S[i] = s = _motion_subspace(joint_type[i], axis[i])
-        mat_mul(X, J[lam], J[i])  # line 8: J_i = [^iX_λ J_λ  s_i]
+        J[i] = X @ J[lam]  # line 8: J_i = [^iX_λ J_λ  s_i]
         J[i][:, k] = s
         g[i] = X @ g[lam]  # line 9: g_i = ^iX_λ g_λ
         if with_velocity:
             vel[i] = X @ vel[lam] + s * v[k]  # line 7
-            mat_mul(X, Jdot[lam], Jdot[i])  # line 9: J̇_i = [^iX_λ J̇_λ  v_i × s_i]
-            Jdot[i][:, k] = _motion_cross(vel[i], s)
+            Jdot[i] = X @ Jdot[lam]  # line 9: J̇_i = [^iX_λ J̇_λ  v_i × s_i]
+            Jdot[i][:, k] = crm(vel[i]) @ s
     return Xup, S, J, g, vel, Jdot
-
-
-@njit(cache=True)
-def _motion_cross(v: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``v × m = crm(v) m`` of two motion vectors, ``[ω × m_ω; ω × m_u + u × m_ω]``."""
-    out = np.empty(6)
-    out[:3] = cross(v[:3], m[:3])
-    out[3:] = cross(v[:3], m[3:]) + cross(v[3:], m[:3])
-    return out
 
 
 def _backward(model: RobotModel, fw: _ForwardPass, per_link: np.ndarray) -> np.ndarray:
@@ -156,7 +137,7 @@ def _sum_to_base(parent: np.ndarray, Xup: np.ndarray, per_link: np.ndarray) -> n
     """:func:`_backward` on (n, 6, k) force matrices."""
     acc = per_link.copy()
     for i in range(len(parent) - 1, 0, -1):
-        mat_tmul_add(Xup[i], acc[i], acc[parent[i]])
+        acc[parent[i]] += Xup[i].T @ acc[i]
     return acc
 
 
@@ -164,10 +145,8 @@ def _sum_to_base(parent: np.ndarray, Xup: np.ndarray, per_link: np.ndarray) -> n
 def _composite(parent: np.ndarray, Xup: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """Composite inertias, Table III lines 14 and 17: I_λ += ^λX_i^T I_i ^iX_λ, leaves first."""
     Ic = inertia.copy()
-    IX = np.empty((6, 6))
     for i in range(len(parent) - 1, 0, -1):
-        mat_mul(Ic[i], Xup[i], IX)
-        mat_tmul_add(Xup[i], IX, Ic[parent[i]])
+        Ic[parent[i]] += Xup[i].T @ Ic[i] @ Xup[i]
     return Ic
 
 
@@ -212,25 +191,15 @@ def mass_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def _mass_matrix(model: RobotModel, fw: _ForwardPass) -> np.ndarray:
     """:func:`mass_matrix` on a forward pass."""
-    return _kinetic_energy_matrix(_link_momenta(model.inertia, fw.J), fw.J, model.armature)
+    return _kinetic_energy_matrix(model.inertia, fw.J, model.armature)
 
 
 @njit(cache=True)
-def _link_momenta(inertia: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """(n, 6, nv) ``I_i J_i``: link i's momentum per unit of ``v`` (link coordinates), which
-    M, the MNE's line 10 and A_G share."""
-    IJ = np.empty_like(J)
-    for i in range(len(inertia)):
-        mat_mul(inertia[i], J[i], IJ[i])
-    return IJ
-
-
-@njit(cache=True)
-def _kinetic_energy_matrix(IJ: np.ndarray, J: np.ndarray, armature: np.ndarray):
-    """``Σ_i J_iᵀ I_i J_i + diag(armature)``, from the link momenta ``I_i J_i``."""
+def _kinetic_energy_matrix(inertia: np.ndarray, J: np.ndarray, armature: np.ndarray):
+    """``Σ_i J_iᵀ I_i J_i + diag(armature)``."""
     M = np.diag(armature)
-    for i in range(len(J)):
-        mat_tmul_add(J[i], IJ[i], M)
+    for i in range(len(inertia)):
+        M += J[i].T @ (inertia[i] @ J[i])
     return M
 
 
@@ -277,11 +246,10 @@ def _all_terms(
     two zero unless ``centroidal``."""
     parent = tree[0]
     Xup, S, J, g, vel, Jdot = _forward_pass(tree, gravity, q, v, True)
-    IJ = _link_momenta(inertia, J)
-    C, G = _mne_terms(parent, inertia, IJ, Xup, S, J, g, vel, Jdot)
-    M = _kinetic_energy_matrix(IJ, J, armature)
+    C, G = _mne_terms(parent, inertia, Xup, S, J, g, vel, Jdot)
+    M = _kinetic_energy_matrix(inertia, J, armature)
     if centroidal:
-        A_G, Adot_v = _centroidal_momentum(parent, inertia, IJ, Xup, Jdot, vel, q, v)
+        A_G, Adot_v = _centroidal_momentum(parent, inertia, Xup, J, Jdot, vel, q, v)
     else:
         A_G, Adot_v = np.zeros((6, len(v))), np.zeros(6)
     return M, C, G, A_G, Adot_v
@@ -319,15 +287,13 @@ def mne(model: RobotModel, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
 
 def _mne(model: RobotModel, fw: _ForwardPass) -> tuple[np.ndarray, np.ndarray]:
     """Table IV lines 10-26 on a forward pass with velocities."""
-    IJ = _link_momenta(model.inertia, fw.J)
-    return _mne_terms(model.parent, model.inertia, IJ, fw.Xup, fw.S, fw.J, fw.g, fw.vel, fw.Jdot)
+    return _mne_terms(model.parent, model.inertia, fw.Xup, fw.S, fw.J, fw.g, fw.vel, fw.Jdot)
 
 
 @njit(cache=True)
 def _mne_terms(
     parent: np.ndarray,
     inertia: np.ndarray,
-    IJ: np.ndarray,
     Xup: np.ndarray,
     S: np.ndarray,
     J: np.ndarray,
@@ -335,10 +301,9 @@ def _mne_terms(
     vel: np.ndarray,
     Jdot: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_mne` on the forward pass's arrays and the link momenta ``I_i J_i``
-    (:func:`_link_momenta`)."""
+    """:func:`_mne` on the forward pass's arrays."""
     # Line 10: M_1,i = (v_i ×* I_i J_i) + I_i J̇_i and f_g,i = I_i g_i (line 12 for the base).
-    M1 = _velocity_product_matrices(inertia, IJ, Jdot, vel)
+    M1 = _velocity_product_matrices(inertia, J, Jdot, vel)
     # Lines 13-21: M_2,λ = M_1,λ + Σ ^λX_i^* M_2,i (f_g in _gravity_terms).
     M2 = _sum_to_base(parent, Xup, M1)
     # Lines 23-26: C = [k_fb; C_r], G = [f_fb,g; G_r].
@@ -347,14 +312,12 @@ def _mne_terms(
 
 @njit(cache=True)
 def _velocity_product_matrices(
-    inertia: np.ndarray, IJ: np.ndarray, Jdot: np.ndarray, vel: np.ndarray
+    inertia: np.ndarray, J: np.ndarray, Jdot: np.ndarray, vel: np.ndarray
 ) -> np.ndarray:
-    """Table IV line 10 for every link: ``M_1,i = (v_i ×*) I_i J_i + I_i J̇_i``, from the
-    link momenta ``I_i J_i``."""
-    M1 = np.empty_like(IJ)
+    """Table IV line 10 for every link: ``M_1,i = (v_i ×*) I_i J_i + I_i J̇_i``."""
+    M1 = np.empty_like(J)
     for i in range(len(inertia)):
-        mat_mul(crf(vel[i]), IJ[i], M1[i])
-        mat_mul_add(inertia[i], Jdot[i], M1[i])
+        M1[i] = crf(vel[i]) @ inertia[i] @ J[i] + inertia[i] @ Jdot[i]
     return M1
 
 
@@ -526,16 +489,15 @@ def _centroidal(
     model: RobotModel, fw: _ForwardPass, q: np.ndarray, v: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`centroidal_map` on a forward pass with velocities."""
-    IJ = _link_momenta(model.inertia, fw.J)
-    return _centroidal_momentum(model.parent, model.inertia, IJ, fw.Xup, fw.Jdot, fw.vel, q, v)
+    return _centroidal_momentum(model.parent, model.inertia, fw.Xup, fw.J, fw.Jdot, fw.vel, q, v)
 
 
 @njit(cache=True)
 def _centroidal_momentum(
     parent: np.ndarray,
     inertia: np.ndarray,
-    IJ: np.ndarray,
     Xup: np.ndarray,
+    J: np.ndarray,
     Jdot: np.ndarray,
     vel: np.ndarray,
     q: np.ndarray,
@@ -546,11 +508,13 @@ def _centroidal_momentum(
     about the base origin, base coordinates), then moved to world axes about the CoM and
     reordered ``[linear; angular]``."""
     n = len(parent)
+    link_momenta = np.empty_like(J)
     rate = np.empty((n, 6, 1))
     for i in range(n):
+        link_momenta[i] = inertia[i] @ J[i]
         Iv = inertia[i] @ vel[i]
         rate[i, :, 0] = crf(vel[i]) @ Iv + inertia[i] @ (Jdot[i] @ v)
-    momentum = _sum_to_base(parent, Xup, IJ)[0]
+    momentum = _sum_to_base(parent, Xup, link_momenta)[0]
     rate_0 = np.ascontiguousarray(_sum_to_base(parent, Xup, rate)[0, :, 0])
     # Composite inertia of the whole robot about the base origin, for the CoM.
     Ic = _composite(parent, Xup, inertia)

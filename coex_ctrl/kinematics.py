@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from coex_ctrl.model import HINGE, RobotModel
-from coex_ctrl.spatial import cross, mat_mul, mat_mul_add, quat_to_rot, rotation_about, skew
+from coex_ctrl.spatial import cross, quat_to_rot, rotation_about, skew
 
 __all__ = ["FrameMap", "Kinematics", "compute", "jcalc", "link_placements", "tree"]
 
@@ -124,9 +124,7 @@ def _jcalc(tree: tuple, i: int, qi: float) -> tuple[np.ndarray, np.ndarray]:
     _, joint_type, axis, tree_rotation, tree_position, q_ref = tree
     dq = qi - q_ref[i]
     if joint_type[i] == HINGE:
-        E = np.empty((3, 3))
-        mat_mul(tree_rotation[i], rotation_about(axis[i], dq), E)
-        return E, tree_position[i].copy()
+        return tree_rotation[i] @ rotation_about(axis[i], dq), tree_position[i].copy()
     return tree_rotation[i].copy(), tree_position[i] + tree_rotation[i] @ axis[i] * dq
 
 
@@ -188,8 +186,7 @@ def _table_one(tree: tuple, q: np.ndarray, v: np.ndarray) -> tuple:
         # angular Jacobian carries the point; the seed writes the same with r_i measured
         # from joint i and J_ω^i, which differs only by the new column's a × 0 = 0.
         Jw[i] = Jw[lam]
-        Jv[i] = Jv[lam]
-        mat_mul_add(skew(-r), Jw[lam], Jv[i])  # J_v^i = J_v^λ - s(r) J_ω^λ
+        Jv[i] = Jv[lam] - skew(r) @ Jw[lam]
         # Lines 23-24 (eqs. 5-6) times v: d/dt(s(r) J_ω) v with ṙ = ω_λ × r.
         Jdot_w_v[i] = Jdot_w_v[lam]
         Jdot_v_v[i] = Jdot_v_v[lam] + cross(Jdot_w_v[lam], r) + cross(w[lam], cross(w[lam], r))
@@ -210,8 +207,7 @@ def _point(links: tuple, i: int, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     """Jacobian (3 x nv) and J̇ v of the point at world offset r from link i's origin
     (eqs. 8-9), from :func:`_table_one`'s per-link results ``links``."""
     _, _, Jw, Jv, w, Jdot_w_v, Jdot_v_v = links
-    J_point = Jv[i].copy()
-    mat_mul_add(skew(-r), Jw[i], J_point)  # J_v^i - s(r) J_ω^i
+    J_point = Jv[i] - skew(r) @ Jw[i]
     bias = Jdot_v_v[i] + cross(Jdot_w_v[i], r) + cross(w[i], cross(w[i], r))
     return J_point, bias
 

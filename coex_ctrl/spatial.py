@@ -13,10 +13,7 @@ transform with ``X^* = X^{-T}``; a force in B coordinates maps back to A with ``
 
 The operators the recursions call (``skew`` to ``crf``) are compiled by numba
 (``njit``), so that the compiled recursions of :mod:`coex_ctrl.kinematics` and
-:mod:`coex_ctrl.dynamics` can call them; from Python they are called as they read. So
-are the recursions' small products (``mat_mul``, ``mat_mul_add``, ``mat_tmul_add``):
-loops into the caller's arrays, since at 6 x 14 a BLAS call and the new array it returns
-cost more than the product itself.
+:mod:`coex_ctrl.dynamics` can call them; from Python they are called as they read.
 ``rotation_log``, which the pose tasks call every tick, is compiled too.
 """
 
@@ -29,9 +26,6 @@ __all__ = [
     "cross",
     "crf",
     "crm",
-    "mat_mul",
-    "mat_mul_add",
-    "mat_tmul_add",
     "plucker",
     "plucker_inverse",
     "quat_to_rot",
@@ -120,7 +114,7 @@ def plucker(E: np.ndarray, r: np.ndarray) -> np.ndarray:
     X = np.zeros((6, 6))
     X[:3, :3] = E
     X[3:, 3:] = E
-    mat_mul_add(-E, skew(r), X[3:, :3])  # -E s(r)
+    X[3:, :3] = -E @ skew(r)
     return X
 
 
@@ -149,37 +143,6 @@ def crm(v: np.ndarray) -> np.ndarray:
 def crf(v: np.ndarray) -> np.ndarray:
     """Force cross product matrix: ``crf(v) @ f == v ×* f`` (equals ``-crm(v).T``)."""
     return -crm(v).T
-
-
-@njit(cache=True)
-def mat_mul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
-    """``out = A @ B`` into ``out`` (which must not overlap A or B)."""
-    out[:] = 0.0
-    mat_mul_add(A, B, out)
-
-
-@njit(cache=True)
-def mat_mul_add(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
-    """``out += A @ B``."""
-    m, k = A.shape
-    n = B.shape[1]
-    for i in range(m):
-        for j in range(k):
-            a = A[i, j]
-            for c in range(n):
-                out[i, c] += a * B[j, c]
-
-
-@njit(cache=True)
-def mat_tmul_add(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
-    """``out += Aᵀ @ B``."""
-    k, m = A.shape
-    n = B.shape[1]
-    for j in range(k):
-        for i in range(m):
-            a = A[j, i]
-            for c in range(n):
-                out[i, c] += a * B[j, c]
 
 
 def spatial_inertia(mass: float, com: np.ndarray, inertia_com: np.ndarray) -> np.ndarray:

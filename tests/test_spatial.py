@@ -100,22 +100,3 @@ def test_rotation_log_inverts_rotation_about() -> None:
         axis /= np.linalg.norm(axis)
         w = spatial.rotation_log(spatial.rotation_about(axis, angle))
         np.testing.assert_allclose(w, angle * axis, atol=1e-6 if abs(angle) > 3 else 1e-12)
-
-
-@pytest.mark.parametrize("shape", [(6, 6, 14), (3, 3, 3), (6, 6, 1), (14, 6, 14)])
-def test_small_products_match_numpy(shape: tuple[int, int, int]) -> None:
-    """mat_mul, mat_mul_add and mat_tmul_add give numpy's products (to round-off), into
-    a contiguous array and into a strided view."""
-    m, k, n = shape
-    rng = np.random.default_rng(m * 100 + n)
-    A, B, C0 = rng.normal(size=(m, k)), rng.normal(size=(k, n)), rng.normal(size=(m, n))
-    At = np.ascontiguousarray(A.T)  # (k, m): mat_tmul_add's Aᵀ is A
-    for out in (C0.copy(), np.zeros((m + 2, n + 3))[1 : m + 1, 2 : n + 2]):
-        spatial.mat_mul(A, B, out)
-        np.testing.assert_allclose(out, A @ B, rtol=0, atol=1e-13)
-        out[:] = C0
-        spatial.mat_mul_add(A, B, out)
-        np.testing.assert_allclose(out, C0 + A @ B, rtol=0, atol=1e-13)
-        out[:] = C0
-        spatial.mat_tmul_add(At, B, out)
-        np.testing.assert_allclose(out, C0 + A @ B, rtol=0, atol=1e-13)
