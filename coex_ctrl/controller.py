@@ -182,7 +182,7 @@ class BalanceController:
         solved = result.hqp
         # Applied whenever usable: a lower level left out (infeasible at a degenerate
         # vertex, or over the budget) keeps what the levels above decided (note 026).
-        ok = solved.usable and np.all(np.isfinite(result.tau))
+        ok = solved.usable and np.isfinite(result.tau).all()
         if ok:
             tau = result.tau
             self.fallback.good(tau)

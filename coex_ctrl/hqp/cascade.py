@@ -224,7 +224,7 @@ def _daqp(P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, attempts: 
             work.spend(info.get("iterations", 0), limit, own, exitflag == DAQP_EXIT_ITER_LIMIT)
             if work.cut:
                 return None
-        if exitflag in (1, 2) and np.all(np.isfinite(x)):
+        if exitflag in (1, 2) and np.isfinite(x).all():
             return np.asarray(x, dtype=float)
         if exitflag == DAQP_EXIT_ITER_LIMIT and k > 0:
             break  # past the first (tightest) attempt, looser primal tolerances do not help
@@ -370,7 +370,7 @@ def _regularised(
     if k > last:
         return x_met, True
     x_step = x + Z @ z
-    return (x_step if np.all(G_held @ x_step <= h_held + HOLD_TOL) else x), False
+    return (x_step if (G_held @ x_step <= h_held + HOLD_TOL).all() else x), False
 
 
 def _solve_cascade(
@@ -448,7 +448,7 @@ def _cascade(
             stacked, dampings, k, x, Z, G_held, h_held
         )
         r = Z.shape[1]
-        if assumed is not None and np.all(G_held @ x <= h_held + HOLD_TOL):
+        if assumed is not None and (G_held @ x <= h_held + HOLD_TOL).all():
             assumed = None  # x meets the assumed level's rows: the assumption held
         if (
             k < n_levels
@@ -456,7 +456,7 @@ def _cascade(
             and k not in doubted
             and dampings[k] == 0.0
             and len(h_own)
-            and np.all(G[len(h_own) :, :r] @ (V.T @ z) <= h_hz + HOLD_TOL)
+            and (G[len(h_own) :, :r] @ (V.T @ z) <= h_hz + HOLD_TOL).all()
         ):
             assumed = (k, x, Z, G_held, h_held)
             A, _, C, lower, upper = _level_rows(stacked, k)
@@ -474,7 +474,7 @@ def _cascade(
         if y is None and 0 < k < n_levels and work.cut:
             # Over budget from level k: only the last level's least-squares step below.
             x_end, last_met = _regularised(stacked, dampings, x, Z, G_held, h_held)
-            if assumed is None or np.all(G_held @ x_end <= h_held + HOLD_TOL):
+            if assumed is None or (G_held @ x_end <= h_held + HOLD_TOL).all():
                 over = tuple(range(k, n_levels - 1 if last_met else n_levels))
                 x, assumed = x_end, None
                 skipped += over

@@ -25,6 +25,7 @@ The kernels are compiled by numba (``njit``, cached on disk after the first call
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -113,9 +114,8 @@ class Level:
                 raise ValueError(f"level {self.name!r}: {part} must be positive and finite")
 
 
-@dataclass(frozen=True)
-class LevelResidual:
-    """How well a level is met at the solution.
+class LevelResidual(NamedTuple):
+    """How well a level is met at the solution (a named tuple: one per level a solve).
 
     Attributes:
         equality: ``‖A x - b‖`` (0 without tasks).
@@ -172,7 +172,7 @@ class HQPResult:
         whose budget runs out leaves out the levels it does not reach (``over_budget``).
         Its solution still meets every level it did not skip as a strict hierarchy would.
         """
-        return bool(np.all(np.isfinite(self.x))) and (self.ok or bool(self.skipped))
+        return bool(np.isfinite(self.x).all()) and (self.ok or bool(self.skipped))
 
 
 @njit(cache=True)

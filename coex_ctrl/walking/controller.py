@@ -257,7 +257,7 @@ class WalkingController:
         )
         self.tasks.wrenches.reference = self._wrench_reference(centroidal.force_share)
         result = self.wbc.solve(state.q, state.v, levels, kin=kin, start=t0)
-        ok = result.hqp.usable and np.all(np.isfinite(result.tau))
+        ok = result.hqp.usable and np.isfinite(result.tau).all()
         if ok:
             tau = result.tau
             self.fallback.good(tau)
