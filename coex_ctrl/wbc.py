@@ -268,31 +268,12 @@ def _physics_rows(
 
 
 @njit(cache=True)
-def _level_zero(
-    M: np.ndarray,
-    h: np.ndarray,
-    J_frames: np.ndarray,
-    Jdot_v_frames: np.ndarray,
-    rot_frames: np.ndarray,
-    soles: np.ndarray,
-    held: np.ndarray,
-    q: np.ndarray,
-    v: np.ndarray,
-    sole_damping: float,
-    tau_limit: np.ndarray,
-    q_lower: np.ndarray,
-    q_upper: np.ndarray,
-    horizon: float,
-    parameters: np.ndarray,
-):
+def _level_zero(*physics):
     """Level 0 solved and posed in ``z`` in one call: its equalities' ``x = x0 + Z z``
     (:func:`reduce`), its inequalities ``lower <= C_z z <= upper`` with their rows'
-    lengths in ``x``, and ``J_w`` (:func:`_physics_rows`, same arguments):
+    lengths in ``x``, and ``J_w``, from :func:`_physics_rows`'s arguments ``physics``:
     ``(x0, Z, C_z, lower, upper, c_norms, J_w)``."""
-    A, b, C, lower, upper, Jw = _physics_rows(
-        M, h, J_frames, Jdot_v_frames, rot_frames, soles, held, q, v, sole_damping, tau_limit,
-        q_lower, q_upper, horizon, parameters,
-    )  # fmt: skip
+    A, b, C, lower, upper, Jw = _physics_rows(*physics)
     x0, Z = reduce(A, b)
     Cz, shift, c_norms = _reduced(C, np.zeros(len(C)), x0, Z)
     return x0, Z, Cz, lower + shift, upper + shift, c_norms, Jw
