@@ -88,10 +88,10 @@ class Kinematics:
     com: np.ndarray
     J_com: np.ndarray
     Jdot_v_com: np.ndarray
-    names: tuple[str, ...] = ()
-    J_frames: np.ndarray | None = None
-    Jdot_v_frames: np.ndarray | None = None
-    rot_frames: np.ndarray | None = None
+    names: tuple[str, ...]
+    J_frames: np.ndarray
+    Jdot_v_frames: np.ndarray
+    rot_frames: np.ndarray
 
 
 def tree(model: RobotModel) -> tuple:
