@@ -108,17 +108,17 @@ def test_failed_qp_gives_the_documented_safe_command(controller, monkeypatch) ->
     assert good.diagnostics["qp_status"] == 0
     tau_g, _ = ctrl.fallback.gravity.gravity_torques(q, ["l_sole", "r_sole"])
 
-    def failing(levels, solver="daqp", *budget_and_start):
-        n = levels[-1].A.shape[1]
+    def failing(stacked, norms, dampings, solver="daqp", *budget_and_start):
+        n = stacked[0].shape[1]
         return hqp.HQPResult(
             np.full(n, np.nan),
-            [hqp.LevelResidual(0, 0)] * len(levels),
+            [hqp.LevelResidual(0, 0)] * len(dampings),
             "failed on purpose",
             0.0,
             solver,
         )
 
-    monkeypatch.setattr("coex_ctrl.wbc.hqp.solve", failing)
+    monkeypatch.setattr("coex_ctrl.wbc.hqp.solve_stacked", failing)
     first = ctrl.step(_state(q, v))
     second = ctrl.step(_state(q, v))
     np.testing.assert_allclose(first.tau, 0.5 * good.tau + 0.5 * tau_g)
@@ -139,11 +139,11 @@ def test_a_result_with_a_level_left_out_is_applied_and_reported(
     good = ctrl.step(_state(q, v))
     assert good.diagnostics["qp_budget_hit"] == 0 and good.diagnostics["qp_levels_skipped"] == 0
     assert good.diagnostics["qp_iterations"] >= 0
-    solve = hqp.solve
+    solve = hqp.solve_stacked
 
-    def over_budget(levels, *args, **kwargs):
-        result = solve(levels, *args, **kwargs)
-        k = len(levels) - 2
+    def over_budget(stacked, norms, dampings, *args, **kwargs):
+        result = solve(stacked, norms, dampings, *args, **kwargs)
+        k = len(dampings) - 2
         status = f"cascade:daqp skipped level {k}"
         if over:
             status += f" (over the budget from level {k})"
@@ -151,7 +151,7 @@ def test_a_result_with_a_level_left_out_is_applied_and_reported(
             result, status=status, skipped=(k,), over_budget=(k,) if over else (), budget_hit=over
         )
 
-    monkeypatch.setattr("coex_ctrl.wbc.hqp.solve", over_budget)
+    monkeypatch.setattr("coex_ctrl.wbc.hqp.solve_stacked", over_budget)
     command = ctrl.step(_state(q, v))
     assert command.diagnostics["qp_status"] == 2
     assert command.diagnostics["qp_budget_hit"] == int(over)
