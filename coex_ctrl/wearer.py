@@ -55,6 +55,7 @@ __all__ = [
     "study_wearer",
     "study_wearers",
     "system_mass",
+    "upper_body_mass",
     "write_coupled_mjcf",
 ]
 
@@ -235,6 +236,12 @@ def segments(w: Wearer) -> dict[str, Segment]:
         )
         for name, row in table["segment"].items()
     }
+
+
+def upper_body_mass(w: Wearer) -> float:
+    """Mass of the segments lumped in ``upper_body_wearer`` (:data:`UPPER_BODY`), kg."""
+    seg = segments(w)
+    return sum(seg[name.removeprefix("l_").removeprefix("r_")].mass for name in UPPER_BODY)
 
 
 # ------------------------------------------------------------- standing layout

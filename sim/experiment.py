@@ -15,19 +15,27 @@ from coex_ctrl.controller import BalanceConfig, BalanceController
 from coex_ctrl.feedback import FEEDBACKS
 from coex_ctrl.gains import Gains
 from coex_ctrl.gait import GaitParameters
+from coex_ctrl.identification import IdentificationConfig, IdentifyingController, wearer_model
 from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import WalkingConfig, WalkingController
-from coex_ctrl.wearer import Wearer, coupled_spec, custom_wearer, nominal_wearer, study_wearer
+from coex_ctrl.wearer import Wearer, custom_wearer, nominal_wearer, study_wearer
 from sim.log import write_rrd
-from sim.metrics import compute_metrics, write_metrics
+from sim.metrics import compute_metrics, identification_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
 from sim.scenario import Scenario, WearerSection
 from sim.sensors import SensorConfig
 from sim.world import World, WorldConfig, build_world, standing_pose
 
-__all__ = ["Outputs", "build_controller", "resolve_wearer", "run_scenario", "simulate_scenario"]
+__all__ = [
+    "Outputs",
+    "build_controller",
+    "make_controller",
+    "resolve_wearer",
+    "run_scenario",
+    "simulate_scenario",
+]
 
 # The [gait] keys that are footstep-plan parameters; the others are WalkingConfig fields.
 GAIT_PLAN_FIELDS = frozenset(f.name for f in fields(GaitParameters))
@@ -60,10 +68,27 @@ def controller_model(scenario: Scenario, simulated: Wearer) -> RobotModel:
 
     The exo's geometry is the one really fitted (adjusted to the simulated wearer's
     height: the controller knows its own hardware); the wearer's segments are those of
-    ``controller.model_wearer``, whose mass and height may differ from the simulated one.
+    ``controller.model_wearer``, whose mass and height may differ from the simulated one
+    (``"estimated"``: the nominal wearer's, until the controller has identified its own).
     """
-    wearer = resolve_wearer(scenario.controller.model_wearer, simulated)
-    return RobotModel.from_mujoco(coupled_spec(wearer, exo_height=simulated.height).compile())
+    spec = scenario.controller.model_wearer
+    wearer = resolve_wearer("nominal" if spec == "estimated" else spec, simulated)
+    return wearer_model(wearer, exo_height=simulated.height)
+
+
+def make_controller(scenario: Scenario, simulated: Wearer) -> Controller:
+    """The scenario's controller on its own model (:func:`controller_model`); with
+    ``controller.model_wearer = "estimated"`` wrapped in
+    :class:`coex_ctrl.identification.IdentifyingController`, which rebuilds it on the wearer
+    it identifies in the stance before the walk."""
+    model = controller_model(scenario, simulated)
+    if scenario.controller.model_wearer != "estimated":
+        return build_controller(scenario, model)
+    return IdentifyingController(
+        model,
+        lambda m: build_controller(scenario, m),
+        IdentificationConfig(exo_height=simulated.height),
+    )
 
 
 def gait_parameters(scenario: Scenario) -> GaitParameters:
@@ -123,12 +148,14 @@ def simulate_scenario(
 ) -> tuple[RunResult, dict, World]:
     """Run a scenario in memory: the run result, its metrics dict and the world it ran in.
 
-    A controller exception does not raise: it is in the metrics' outcome.
+    A controller exception does not raise: it is in the metrics' outcome. With
+    ``controller.model_wearer = "estimated"`` the metrics have ``"identification"``
+    (:func:`sim.metrics.identification_metrics`).
     """
     world = make_world(scenario)
     # the controller's model knows the wearer as listed, not the [uncertainty] changes
     listed = resolve_wearer(scenario.wearer)
-    controller = build_controller(scenario, controller_model(scenario, listed))
+    controller = make_controller(scenario, listed)
     result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
     info = {
         "scenario": scenario.name,
@@ -138,7 +165,12 @@ def simulate_scenario(
         "system_mass_kg": world.robot.total_mass,
         "wall_time_s": result.wall_time,
     }
-    return result, compute_metrics(result.trace, result.outcome, info), world
+    metrics = compute_metrics(result.trace, result.outcome, info)
+    if scenario.controller.model_wearer == "estimated" and len(result.trace):
+        metrics["identification"] = identification_metrics(
+            result.trace, world.robot.total_mass, tuple(scenario.uncertainty.upper_body_shift)
+        )
+    return result, metrics, world
 
 
 def _wearer_info(spec: str | int | WearerSection) -> str | int | dict:

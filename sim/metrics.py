@@ -35,7 +35,14 @@ from scipy.spatial import ConvexHull, QhullError
 
 from sim.trace import Trace
 
-__all__ = ["RunOutcome", "compute_metrics", "paper_scores", "write_metrics", "zmp_margin"]
+__all__ = [
+    "RunOutcome",
+    "compute_metrics",
+    "identification_metrics",
+    "paper_scores",
+    "write_metrics",
+    "zmp_margin",
+]
 
 _SATURATION_TOL = 1e-9  # N m: |tau_cmd| above |tau| by more than this means the motor saturated
 _GRID_TOL = 1e-6  # tolerance on "is a whole number" (decimation factor, window in samples)
@@ -350,6 +357,40 @@ def compute_metrics(
         "info": dict(info or {}),
     }
     return _json_dict(metrics)
+
+
+def identification_metrics(
+    trace: Trace, system_mass: float, upper_body_shift: tuple[float, float, float]
+) -> dict[str, object]:
+    """How well a controller identified the wearer (its diagnostics ``model_mass``,
+    ``model_upper_body_shift`` and ``wearer_identified`` of
+    :class:`coex_ctrl.identification.IdentifyingController`) against the simulated system.
+
+    Args:
+        system_mass: the simulated exo and wearer, kg.
+        upper_body_shift: the simulated wearer's upper-body shift, m, pelvis axes.
+
+    Returns:
+        ``"identified"`` (bool, at the last sample), ``"system_mass_kg"`` (the model's, at
+        the last sample), ``"system_mass_error"`` (relative: estimate / truth - 1),
+        ``"upper_body_shift"`` ((3,) m) and ``"upper_body_shift_error"`` ((3,) m,
+        estimate - truth).
+
+    Raises:
+        ValueError: the trace has no ``model_mass`` diagnostic or no sample.
+    """
+    d = trace.diagnostics
+    if "model_mass" not in d or not len(trace):
+        raise ValueError("identification_metrics: the trace has no model_mass diagnostic")
+    mass = float(d["model_mass"][-1])
+    shift = np.asarray(d["model_upper_body_shift"][-1], dtype=float)
+    return {
+        "identified": bool(d["wearer_identified"][-1]),
+        "system_mass_kg": mass,
+        "system_mass_error": mass / system_mass - 1.0,
+        "upper_body_shift": shift.tolist(),
+        "upper_body_shift_error": (shift - np.asarray(upper_body_shift, dtype=float)).tolist(),
+    }
 
 
 def write_metrics(path: Path, metrics: Mapping) -> Path:

@@ -15,7 +15,7 @@ Example (``scenarios/stand.toml``)::
 
     [controller]
     name = "pd"
-    model_wearer = "nominal" # the controller's own model: "simulated", "nominal" or an id
+    model_wearer = "nominal" # the controller's model: "simulated", "nominal", "estimated" or an id
 
     [gains]                  # balance and walking: the stack's gains (coex_ctrl.gains)
     kp_com = 100.0           # 1/s^2
@@ -41,8 +41,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from coex_ctrl.feedback import FEEDBACKS
 from coex_ctrl.gains import DAMPED_SOLVERS, Gains
 from coex_ctrl.gait import GaitParameters
+from coex_ctrl.identification import IdentificationConfig
 from coex_ctrl.walking import WalkingConfig
 from coex_ctrl.wearer import BREADTH_RANGE, HEIGHT_RANGE, MASS_RANGE, study_wearers
 from sim.disturbances import PAPER_PUSHES, Push
@@ -84,6 +86,9 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
 
 _GAINS = Gains()
 _WALKING = WalkingConfig()
+# s: the walk's CoM starts towards the first step about this long before it
+# (docs/experiments/029-wearer-identification.md)
+ESTIMATION_LEAD = 1.0
 _GAIT = GaitParameters()
 
 
@@ -110,7 +115,8 @@ class ControllerSection:
     )
     model_wearer: str | int | WearerSection = _f(
         "simulated",
-        'wearer of the controller\'s model: "simulated", "nominal", a study id or a table'
+        'wearer of the controller\'s model: "simulated", "nominal", "estimated" (identified'
+        " in the stance before the walk, coex_ctrl.identification), a study id or a table"
         " { mass, height, breadth }",
     )
     kp: float = _f(3000.0, "pd: joint stiffness, N m/rad", 0.0, 1e5)
@@ -403,7 +409,7 @@ def _check_references(s: Scenario) -> None:
         ("wearer", s.wearer),
         ("controller.model_wearer", s.controller.model_wearer),
     ):
-        allowed = ("nominal", "simulated") if key.startswith("controller") else ("nominal",)
+        allowed = ("nominal", "simulated", "estimated") if key != "wearer" else ("nominal",)
         if isinstance(value, str) and value not in allowed:
             raise ScenarioError(
                 f"{key}: expected a study wearer id {ids} or one of {list(allowed)}"
@@ -411,6 +417,14 @@ def _check_references(s: Scenario) -> None:
             )
         if isinstance(value, int) and value not in ids:
             raise ScenarioError(f"{key}: unknown wearer {value}; the study wearers are {ids}")
+    end = IdentificationConfig.end  # the default window's end, s
+    estimated = s.controller.model_wearer == "estimated"
+    if estimated and s.controller.name in FEEDBACKS and s.gait.t_start < end + ESTIMATION_LEAD:
+        raise ScenarioError(
+            f'gait.t_start: controller.model_wearer = "estimated" identifies the wearer '
+            f"in the stance until {end:g} s, before the CoM starts towards the first "
+            f"step; expected t_start >= {end + ESTIMATION_LEAD:g} s, got {s.gait.t_start:g}"
+        )
 
 
 def parse_wearer(text: str) -> str | int | WearerSection:
