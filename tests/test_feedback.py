@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.dynamics import centroidal_map
@@ -70,6 +71,53 @@ def test_zif_settles_at_compliance_times_the_zmp_error() -> None:
     for _ in range(30000):
         zif.update(s)
     np.testing.assert_allclose(zif.delta, [0.002, -0.004], rtol=1e-3)
+
+
+@pytest.mark.parametrize("damping_ratio", [1.0, 0.5])
+def test_zif_shift_is_the_virtual_mass_spring_damper_driven_by_the_zmp_error(damping_ratio):
+    """M_v δ̈ + D_v δ̇ + K_v δ = G K_v e (zif.py's docstring), from rest under a step of the
+    ZMP error: the shift follows the ODE's solution (scipy's solve_ivp, 1e-10) to the
+    tick's discretization, 1e-3 of the steady shift G e."""
+    e, G, f = np.array([0.02, -0.01]), 0.2, 0.3
+    zif = ZmpImpedanceFeedback(mass=120.0, frequency=f, damping_ratio=damping_ratio, compliance=G)
+    w = 2.0 * np.pi * f
+
+    def ode(_t, y):  # per unit mass: δ̈ = ω² (G e - δ) - 2 ζ ω δ̇, both axes
+        d, r = y[:2], y[2:]
+        return np.concatenate([r, w**2 * (G * e - d) - 2.0 * damping_ratio * w * r])
+
+    times = np.arange(1, 4001) * 0.001
+    exact = solve_ivp(ode, (0.0, 4.0), np.zeros(4), t_eval=times, rtol=1e-10, atol=1e-12).y[:2].T
+    s = _signals(zmp=e)
+    shifts = np.array([zif.update(s).diagnostics["zif_shift"] for _ in times])
+    np.testing.assert_allclose(shifts, exact, atol=1e-3 * np.abs(G * e).max())
+
+
+def test_bac_shift_is_the_leaky_admittance_of_the_zmp_error() -> None:
+    """δ̇ = A (p - p_d) - δ / T_l (bac.py's docstring, after Kajita et al. 2010): a steady
+    error E from rest gives δ(t) = A E T_l (1 - exp(-t / T_l)), to the tick's Euler step."""
+    A, T_l = 2.0, 1.0
+    bac = AdmittanceFeedback(mass=120.0, admittance=A, leak_time=T_l)
+    E = np.array([0.01, -0.005])
+    s = _signals(zmp=E)  # the robot still on its plan: p_d = p_ref = 0
+    times = np.arange(1, 3001) * 0.001
+    shifts = np.array([bac.update(s).diagnostics["bac_shift"] for _ in times])
+    exact = A * T_l * E[None, :] * (1.0 - np.exp(-times / T_l))[:, None]
+    np.testing.assert_allclose(shifts, exact, atol=1e-3 * A * T_l * np.abs(E).max())
+
+
+def test_bac_desired_zmp_follows_a_dcm_position_error() -> None:
+    """p_d = p_ref + (1 + k_ξ/ω)(ξ - ξ_ref), ξ = c + ċ/ω: a CoM ahead of its reference by
+    d and moving at u asks for a ZMP (1 + k_ξ/ω)(d + u/ω) ahead of the plan's."""
+    bac = AdmittanceFeedback(mass=120.0, k_dcm=3.0)
+    d, u = np.array([0.01, -0.02]), np.array([0.05, 0.02])
+    s = _signals(
+        com=np.array([*d, 0.99]),
+        com_velocity=np.array([*u, 0.0]),
+        zmp_ref=np.array([0.3, 0.1]),
+    )
+    p_d = bac.update(s).diagnostics["bac_zmp_desired"]
+    np.testing.assert_allclose(p_d, [0.3, 0.1] + (1.0 + 3.0 / OMEGA) * (d + u / OMEGA), rtol=1e-12)
 
 
 def test_zif_ignores_a_missing_zmp_and_refuses_a_unit_loop_gain() -> None:
