@@ -60,6 +60,8 @@ def _spec_file(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
         (("duration = 5.5", "duration = 5.5\ngait.bogus = 2"), "gait.bogus"),
         (("duration = 5.5", "duration = -1.0"), "duration"),
         (("paper_push.toml", "no_such.toml"), "scenarios[0]"),
+        (("paper_push.toml", "paper\\npush.toml"), "scenarios[0]: expected a scenario file name"),
+        (('analysis = "paper"', 'analysis = "paper"\nseeds = [0, -1]'), "seeds[1]: expected an"),
     ],
 )
 def test_a_bad_spec_exits_2_with_one_line_before_any_run(tmp_path, capsys, change, names):
@@ -78,6 +80,15 @@ def test_shipped_campaigns_are_the_studies_they_name():
     paper = tasks(load_campaign(SCENARIOS / "campaign_paper.toml"))
     assert len(paper) == 12 * 3 * 2 and {t.scenario["duration"] for t in paper} == {20.0}
     assert {t.scenario["controller"]["model_wearer"] for t in paper} == {"nominal"}
+    for name, model in (("exact", "simulated"), ("estimated", "estimated")):
+        variant = tasks(load_campaign(SCENARIOS / f"campaign_paper_{name}.toml"))
+        assert [t.labels for t in variant] == [t.labels for t in paper]
+        assert {t.scenario["controller"]["model_wearer"] for t in variant} == {model}
+    identified = tasks(load_campaign(SCENARIOS / "campaign_uncertainty_estimated.toml"))
+    assert [t.labels for t in identified] == [
+        t.labels for t in tasks(load_campaign(SCENARIOS / "campaign_uncertainty.toml"))
+    ]
+    assert {t.scenario["controller"]["model_wearer"] for t in identified} == {"estimated"}
     uncertainty = tasks(load_campaign(SCENARIOS / "campaign_uncertainty.toml"))
     assert len(uncertainty) == 8 * 3 * 3
     assert {t.scenario["wearer"] for t in uncertainty} == {"nominal"}

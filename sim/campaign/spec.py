@@ -18,12 +18,21 @@ from typing import Any
 
 from coex_ctrl.wearer import study_wearers
 from sim.campaign.cache import code_version, task_key
-from sim.scenario import ControllerSection, ScenarioError, parse_scenario, read_toml, shown
+from sim.scenario import (
+    ControllerSection,
+    ScenarioError,
+    SensorsSection,
+    parse_scenario,
+    read_toml,
+    shown,
+)
 from sim.threshold import Search, ThresholdError, ThresholdSpec, parse_threshold, searches
 
 ANALYSES = ("paper", "push_threshold", "none")
 MAX_TASKS = 100_000  # runs one spec may make (each is a simulation of seconds to minutes)
 CONTROLLERS = tuple(dataclasses.fields(ControllerSection)[0].metadata["choices"])
+_SEED = {f.name: f for f in dataclasses.fields(SensorsSection)}["seed"].metadata
+SEED_RANGE = (_SEED["min"], _SEED["max"])  # sensors.seed's
 
 
 class CampaignError(ValueError):
@@ -94,7 +103,7 @@ _KEYS = {
     "scenarios": "a non-empty list of scenario files",
     "wearers": '"all" or a non-empty list of study wearer ids',
     "controllers": f"a non-empty list of {list(CONTROLLERS)}",
-    "seeds": "a non-empty list of integers",
+    "seeds": f"a non-empty list of integers in {list(SEED_RANGE)}",
     "rrd": "true or false",
     "set": "a table of scenario keys",
     "sweep": "a list of [[sweep]] tables with key and values",
@@ -178,7 +187,11 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         raise CampaignError(f"analysis: expected one of {list(ANALYSES)}, got {shown(analysis)}")
     scenarios = {}
     for k, file in enumerate(_non_empty_list(data, "scenarios")):
-        path = base / str(file)
+        if not isinstance(file, str) or not file.isprintable():
+            raise CampaignError(
+                f"scenarios[{k}]: expected a scenario file name (printable text), got {shown(file)}"
+            )
+        path = base / file
         try:
             scenarios[path] = read_toml(path, CampaignError, "scenario")
         except CampaignError as err:
@@ -197,6 +210,11 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
     ):
         raise CampaignError(f"seeds: expected {_KEYS['seeds']}, got {shown(seeds)}")
+    for k, seed in enumerate(seeds):
+        if not SEED_RANGE[0] <= seed <= SEED_RANGE[1]:
+            raise CampaignError(
+                f"seeds[{k}]: expected an integer in {list(SEED_RANGE)}, got {seed}"
+            )
     sets = data.get("set", {})
     if not isinstance(sets, dict):
         raise CampaignError(f"set: expected {_KEYS['set']}, got {shown(sets)}")
