@@ -1,12 +1,15 @@
 """The wearer identified from the sensors in the quiet stance before the walk.
 
 Nobody types in the mass and build of the person who dons the exo, so the controller
-measures them. In static equilibrium on flat ground the soles carry the weight and the
-centre of pressure lies under the centre of mass:
+measures them. On flat ground, with no change of angular momentum about the CoM, the
+soles' forces and the centre of pressure ``p`` give the mass ``M`` and the horizontal CoM
+``c_xy``:
 
-* ``M g = Σ f_z``, the vertical components (world axes) of the soles' measured forces;
-* ``p = c_xy``, the ZMP equation ``p = c_xy - (c_z / g) c̈_xy`` (no change of angular
-  momentum) at rest.
+* ``M (g + c̈_z) = Σ f_z``, the vertical components (world axes) of the soles' forces;
+* ``p = c_xy - h c̈_xy / (g + c̈_z)`` (the ZMP equation; ``h`` the CoM height above the
+  soles): at rest the CoP is under the CoM. The stance is not quite at rest while the
+  controller settles on a wrong model, so the window's mean CoM acceleration (from the
+  model's CoM velocity at its first and last samples) is taken out.
 
 ``M`` less the exo's :data:`coex_ctrl.wearer.EXO_MASS` is the wearer's mass. The wearer's
 stature is the one the exo is fitted to (its legs are adjusted to it), and de Leva's
@@ -22,7 +25,9 @@ Only the :class:`~coex_ctrl.interface.State` goes in, never the simulator's mode
 :class:`IdentifyingController` runs any controller on an initial model (the nominal
 wearer, say), averages the stance samples of its window, and from the window's end runs
 a controller of the same kind built on the identified model; the rebuild (a MuJoCo
-compile of the coupled model) takes a fraction of a second once, in that tick.
+compile of the coupled model) takes under a second once, in that tick: on hardware it
+belongs beside the control loop, while the stance holds
+(docs/experiments/029-wearer-identification.md).
 
 Frames and units: world (z up), pelvis axes for the shift; kg, m, s, N.
 """

@@ -170,10 +170,14 @@ def test_scenario_accepts_estimated_for_the_model_only_and_checks_the_stance():
         parse_scenario(data)
 
 
-def _identified(wearer, controller: str, scale: float = 1.0, shift: float = 0.0) -> dict:
-    """The paper's free walk to just after the stance window, the model "estimated"."""
+def _identified(
+    wearer, controller: str, scale: float = 1.0, shift: float = 0.0, noise: float = 0.0
+) -> dict:
+    """The paper's free walk to just after the stance window, the model "estimated";
+    ``noise``: the foot sensors' force noise SD, N (seed 1)."""
     scenario = load_scenario(FREE)
     scenario = scenario.replace(
+        sensors=dataclasses.replace(scenario.sensors, noise_force=noise, seed=1),
         wearer=wearer,
         duration=IdentificationConfig.end + 0.05,
         controller=dataclasses.replace(
@@ -187,8 +191,8 @@ def _identified(wearer, controller: str, scale: float = 1.0, shift: float = 0.0)
     return {"fell": result.outcome.fell, **metrics["identification"]}
 
 
-CASES = [(w, "zif", 1.0, 0.0) for w in sorted(study_wearers())] + [
-    ("nominal", c, s, x)
+CASES = [(w, "zif", 1.0, 0.0, 0.0) for w in sorted(study_wearers())] + [
+    ("nominal", c, s, x, 0.0)
     for c, s, x in [
         ("bac", 0.7, 0.03),
         ("cmc", 0.7, -0.03),
@@ -196,19 +200,21 @@ CASES = [(w, "zif", 1.0, 0.0) for w in sorted(study_wearers())] + [
         ("bac", 1.4, 0.03),
     ]
 ]
+NOISY = (2, "cmc", 1.0, 0.03, 10.0)
 
 
 @pytest.fixture(scope="module")
 def identified() -> dict:
     with ProcessPoolExecutor(WORKERS) as pool:
-        return dict(zip(CASES, pool.map(_identified, *zip(*CASES, strict=True)), strict=True))
+        cases = [*CASES, NOISY]
+        return dict(zip(cases, pool.map(_identified, *zip(*cases, strict=True)), strict=True))
 
 
 @pytest.mark.parametrize("wearer", sorted(study_wearers()))
 def test_every_study_wearer_is_identified_in_the_stance(identified, wearer):
     """The study wearers (de Leva bodies of 66 to 102 kg): the system mass within 3 % (the
     walking-quality target) and no upper-body shift, within 3 mm."""
-    r = identified[(wearer, "zif", 1.0, 0.0)]
+    r = identified[(wearer, "zif", 1.0, 0.0, 0.0)]
     assert r["identified"] and not r["fell"]
     assert abs(r["system_mass_error"]) <= 0.03
     assert np.max(np.abs(r["upper_body_shift_error"])) <= 0.003
@@ -221,6 +227,15 @@ def test_masses_and_upper_body_shifts_the_proportions_miss_are_identified(identi
     r = identified[case]
     assert r["identified"] and not r["fell"]
     assert abs(r["system_mass_error"]) <= 0.05
+    assert np.max(np.abs(r["upper_body_shift_error"])) <= 0.003
+
+
+def test_noisy_force_sensors_still_identify_the_wearer(identified):
+    """10 N of force noise on each axis of each sole's sensor (1 N m on the moments), 800
+    samples: the mass within 1 % and the shift within 3 mm."""
+    r = identified[NOISY]
+    assert r["identified"] and not r["fell"]
+    assert abs(r["system_mass_error"]) <= 0.01
     assert np.max(np.abs(r["upper_body_shift_error"])) <= 0.003
 
 

@@ -118,6 +118,7 @@ def run_campaign(
     base = tasks(spec, version)
     plan = _Bisection(spec, base, version) if spec.threshold else _Grid(spec, base)
     history = cache.invocations(out)
+    commit = cache.source_commit()  # the code that runs, not the tree at the end
     seen: dict[str, Task] = {}  # every task of the campaign so far, in order
     ran, cached, fell, failed = [], [], [], {}
     executor = Executor(workers, scheduler, spec.rrd)
@@ -166,7 +167,7 @@ def run_campaign(
     invocation = {
         "finished": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "machine": cache.machine(),
-        "commit": cache.source_commit(),
+        "commit": commit,
         "executor": executor.describe(),
         "ran": len(ran),
         "cached": len(cached),
