@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from sim.touchdowns import touchdown_summary
 from sim.trace import Trace
 
 __all__ = [
@@ -324,6 +325,9 @@ def compute_metrics(
         ``"diagnostics"``: the controller's numeric series summarized (see
             :func:`_diagnostics`; ``"solve_time_ms"`` in ms, ``"qp_status_counts"``,
             ``"qp_budget_hit_ticks"``).
+        ``"touchdowns"``: the run's touchdowns (:func:`sim.touchdowns.touchdown_summary`:
+            count, re-contacts, median and largest sole speed down and along the floor at
+            the first sensed contact, m/s, and impact, N).
         ``"com_height_mean"``: mean height of the CoM over the samples, m.
         ``"foot_half_size"``: half length and half width of the sole rectangle, m.
         ``"samples"``: number of samples; ``"rate_hz"``: their rate, Hz.
@@ -350,6 +354,7 @@ def compute_metrics(
             for j, name in enumerate(trace.joint_names)
         },
         "diagnostics": _diagnostics(trace.diagnostics),
+        "touchdowns": touchdown_summary(trace.touchdowns, trace.recontacts),
         "com_height_mean": _finite_mean(np.asarray(trace.com, dtype=float)[:, 2]),
         "foot_half_size": [float(x) for x in trace.foot_half_size],
         "samples": n,

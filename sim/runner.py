@@ -4,10 +4,11 @@ Every control tick (1 kHz by default): the sensors build a ``State``; the contro
 a ``Command``; its torques go to the motors, which saturate them at their ``ctrlrange``
 exactly as MuJoCo's motors do; the physics advances ``1 / rate`` seconds (one or more
 MuJoCo steps, torques held), the pushes applied at every step. A sample is recorded every
-``1 / record_rate`` seconds. The run stops at the requested duration, at a fall (the pelvis
-below a height, or any geom other than a foot touching the floor), or when the controller
-raises or returns an invalid command: the run then ends, the reason is reported in the
-outcome, and the trace so far is kept.
+``1 / record_rate`` seconds; the touchdowns are logged every tick (:mod:`sim.touchdowns`).
+The run stops at the requested duration, at a fall (the pelvis below a height, or any geom
+other than a foot touching the floor), or when the controller raises or returns an invalid
+command: the run then ends, the reason is reported in the outcome, and the trace so far is
+kept.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from coex_ctrl.interface import Command, Controller, State
 from sim.disturbances import Push, PushSchedule
 from sim.metrics import RunOutcome
 from sim.sensors import SensorConfig, Sensors
+from sim.touchdowns import TouchdownLog
 from sim.trace import FOOT_SITES, Recorder, Sample, Trace
 from sim.world import World
 
@@ -107,6 +109,24 @@ class _Loop:
         self.joint_names = [joint_names[list(self.joint_of_actuator).index(k)] for k in range(m.nu)]
         self.recorder = Recorder(
             config.record_rate_hz, self.joint_names, world.body_names, world.foot_half_size
+        )
+        self.touchdowns = TouchdownLog(len(FOOT_SITES))
+        self._sole_sites = [world.sole_sites[f] for f in FOOT_SITES]
+        self._velocity = np.zeros((len(FOOT_SITES), 3))
+        self._twist = np.zeros(6)
+
+    def observe(self, state: State) -> None:
+        """Feed the touchdown log this tick's sensed contacts, the soles' velocities and
+        their sensed normal forces."""
+        for k, site in enumerate(self._sole_sites):
+            mujoco.mj_objectVelocity(self.m, self.d, mujoco.mjtObj.mjOBJ_SITE, site, self._twist, 0)
+            self._velocity[k] = self._twist[3:]  # [angular; linear], world axes
+        feet = [state.feet[f] for f in FOOT_SITES]
+        self.touchdowns.update(
+            state.t,
+            np.array([f.contact for f in feet]),
+            self._velocity,
+            np.array([f.wrench[2] for f in feet]),
         )
 
     def apply(self, command: Command) -> tuple[np.ndarray, np.ndarray]:
@@ -229,6 +249,7 @@ def run(
     for k in range(n_ticks):
         t0 = clock()
         state = loop.sensors.read(loop.d)
+        loop.observe(state)
         t1 = clock()
         try:
             command = controller.step(state)
@@ -265,4 +286,5 @@ def run(
         fall_reason=fell_reason,
         error=error,
     )
-    return RunResult(loop.recorder.trace(), outcome, clock() - wall0, spent)
+    trace = loop.recorder.trace(loop.touchdowns.events(), loop.touchdowns.recontacts)
+    return RunResult(trace, outcome, clock() - wall0, spent)

@@ -72,6 +72,10 @@ class Trace:
             its angular velocity, rad/s.
         diagnostics: name -> (N,) or (N, k) numeric series the controller published.
         foot_half_size: (2,) half length and half width of the sole rectangle, m.
+        touchdowns: (K, 5) every touchdown of the run, seen at the control rate
+            (:class:`sim.touchdowns.TouchdownLog`; columns ``TOUCHDOWN_COLUMNS``: t s,
+            foot index in ``FOOT_SITES``, speed down and along the floor m/s, impact N).
+        recontacts: the run's re-contacts (rises of a flag sooner after contact).
     """
 
     rate_hz: float
@@ -98,6 +102,8 @@ class Trace:
     torso_pitch_rate: np.ndarray
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     foot_half_size: np.ndarray = field(default_factory=lambda: np.array([0.125, 0.07]))
+    touchdowns: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
+    recontacts: int = 0
 
     def __len__(self) -> int:
         return len(self.t)
@@ -128,8 +134,9 @@ class Recorder:
     def __len__(self) -> int:
         return len(self._samples)
 
-    def trace(self) -> Trace:
-        """The samples so far as arrays; diagnostics missing in some samples become NaN."""
+    def trace(self, touchdowns: np.ndarray | None = None, recontacts: int = 0) -> Trace:
+        """The samples so far as arrays; diagnostics missing in some samples become NaN.
+        ``touchdowns`` and ``recontacts``: the run's (:class:`sim.touchdowns.TouchdownLog`)."""
         s = self._samples
         arrays = {name: np.array([getattr(x, name) for x in s]) for name in _ARRAY_FIELDS}
         keys: dict[str, tuple[int, ...]] = {}
@@ -149,5 +156,7 @@ class Recorder:
             body_names=self.body_names,
             diagnostics=diagnostics,
             foot_half_size=self.foot_half_size,
+            touchdowns=np.zeros((0, 5)) if touchdowns is None else touchdowns,
+            recontacts=recontacts,
             **arrays,
         )
