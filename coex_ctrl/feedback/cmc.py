@@ -17,6 +17,9 @@ The stack's CoM level becomes momentum-rate tasks through the centroidal momentu
   below the torso orientation: as in Lee and Goswami, where linear and angular momentum
   rates cannot both be met the linear one is kept, and here the upright torso too (yaw has
   no actuated freedom).
+  On Co-Ex the levels above leave this one no freedom (the walk is the same to round-off
+  without it, docs/experiments/030-cmc-angular-momentum.md): CMC acts through its linear
+  momentum rate.
 
 Tuning (default): K_p = 100 1/s², K_d = 20 1/s (the CoM task's), K_L = 10 1/s.
 """
