@@ -156,12 +156,18 @@ class GaitSection:
     t_start: float = _f(_GAIT.t_start, "quiet double stance before the first step, s", 0.0, 100.0)
     first_swing: str = _f("left", "the foot that swings first", choices=("left", "right"))
     clearance: float = _f(_WALKING.clearance, "swing-foot height at mid-swing, m", 0.0, 0.2)
-    touchdown_depth: float = _f(
-        _WALKING.touchdown_depth,
-        "how far below the ground the swing path ends, so that the sole lands by the"
-        " planned time, m",
+    landing_time: float = _f(
+        _WALKING.landing_time,
+        "the swing's last part, a straight descent over the footprint, s",
         0.0,
-        0.05,
+        0.2,
+    )
+    landing_speed: float = _f(_WALKING.landing_speed, "the speed of that descent, m/s", 0.0, 1.0)
+    landing_lead: float = _f(
+        _WALKING.landing_lead,
+        "how long before the planned touchdown the descent passes the ground, s",
+        0.0,
+        0.2,
     )
     com_dip: float = _f(
         _WALKING.com_dip, "how far the CoM height comes down in each double support, m", 0.0, 0.1
@@ -183,11 +189,15 @@ RENAMED = {
     "gait.step_adjustment": "gait.step_adjustment_limit",
 }
 REMOVED = {
-    "gait.horizontal_end": "the swing's horizontal travel always takes the whole swing",
-    "gait.swing_ramp": "the swing's horizontal path is always the quintic",
-    "gait.aim_touchdown": "the swing is always aimed at its footprint",
+    "gait.horizontal_end": "the swing's horizontal path is always the quintic"
+    " (docs/experiments/004-swing-path.md)",
+    "gait.swing_ramp": "the swing's horizontal path is always the quintic"
+    " (docs/experiments/004-swing-path.md)",
+    "gait.aim_touchdown": "the swing ends in a straight descent over its footprint"
+    " (docs/experiments/031-slow-landing.md)",
+    "gait.touchdown_depth": "the swing ends in a straight descent through the ground,"
+    " gait.landing_lead before the planned touchdown (docs/experiments/031-slow-landing.md)",
 }
-REMOVED_NOTE = "docs/experiments/004-swing-path.md"
 
 
 @dataclass(frozen=True)
@@ -357,7 +367,7 @@ def _build(cls: type, data: dict, where: str) -> Any:
         if key in RENAMED:
             raise ScenarioError(f"{key} is now {RENAMED[key]}: rename the key")
         if key in REMOVED:
-            raise ScenarioError(f"{key} was removed: {REMOVED[key]} ({REMOVED_NOTE})")
+            raise ScenarioError(f"{key} was removed: {REMOVED[key]}")
         raise ScenarioError(f"unknown key {shown(key)}; expected one of {sorted(fields)}")
     missing = [
         name
@@ -397,6 +407,18 @@ def _check_references(s: Scenario) -> None:
     if max(abs(x) for x in shift) > 0.2:
         raise ScenarioError(
             f"uncertainty.upper_body_shift: expected each component within 0.2 m, got {shift}"
+        )
+    g = s.gait
+    swing = g.step_period * (1.0 - g.double_support_ratio)
+    if not g.landing_time < swing:
+        raise ScenarioError(
+            f"gait.landing_time: expected less than the swing's {swing:g} s "
+            f"(gait.step_period x (1 - gait.double_support_ratio)), got {g.landing_time:g}"
+        )
+    if g.landing_lead > g.landing_time:
+        raise ScenarioError(
+            f"gait.landing_lead: expected at most gait.landing_time ({g.landing_time:g} s), "
+            f"got {g.landing_lead:g}"
         )
     bodies = robot_body_names()
     for k, push in enumerate(s.pushes):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 from scipy.spatial import Delaunay
 
 from coex_ctrl.gait import (
@@ -167,6 +166,8 @@ def test_preview_gains_are_stable():
 
 
 def test_swing_trajectory():
+    """Without a landing phase: the quintic rest to rest, the clearance at mid-swing,
+    analytic derivatives against finite differences."""
     p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, 0.0])
     swing = swing_trajectory(p0, p1, 1.0, 1.33, clearance=0.05)
     for t, p in ((1.0, p0), (1.33, p1), (0.5, p0), (2.0, p1)):
@@ -191,39 +192,35 @@ def test_swing_trajectory():
     assert step_up(0.5)[0][2] == pytest.approx(0.05)
 
 
-def test_swing_aimed_at_the_ground_is_over_its_footprint_when_it_gets_there():
-    """With the ground 5 mm above the path's end, the unaimed foot comes down through the
-    ground short of its footprint (the quintic's 4 %, 15.6 mm of 0.386 m); aimed, it is
-    over the footprint there (to 1e-9 m), with the same height path, the travel stretched
-    along the step and the peak horizontal acceleration higher by that stretch;
-    derivatives still match finite differences. A path that never comes down through the
-    ground (its end above it) is not stretched."""
-    p0, p1 = np.array([0.0, -0.088, 0.0]), np.array([0.386, -0.088, -0.005])
-    kwargs = {"clearance": 0.025}
-    aimed = swing_trajectory(p0, p1, 1.0, 1.33, ground=0.0, **kwargs)
-    plain = swing_trajectory(p0, p1, 1.0, 1.33, **kwargs)
-    times = np.linspace(1.001, 1.329, 329)
-    z = np.array([aimed(t)[0][2] for t in times])
-    assert np.allclose(z, [plain(t)[0][2] for t in times], atol=1e-15)
-    k = int(np.flatnonzero((z[:-1] > 0.0) & (z[1:] <= 0.0))[0])
-    t_ground = brentq(lambda t: aimed(t)[0][2], times[k], times[k + 1], xtol=1e-14)
-    assert aimed(t_ground)[0][:2] == pytest.approx(p1[:2], abs=1e-9)
-    short = p1[0] - plain(t_ground)[0][0]
-    assert short == pytest.approx(0.0156, abs=5e-4)
-    stretch = (aimed(1.33)[0][0] - p0[0]) / (p1[0] - p0[0])
-    assert stretch == pytest.approx(p1[0] / (p1[0] - short), rel=1e-9)
-    assert aimed(1.33)[0][1:] == pytest.approx(p1[1:]) and not aimed(1.33)[1].any()
-    peaks = [max(abs(f(t)[2][0]) for t in times) for f in (aimed, plain)]
-    assert peaks[0] / peaks[1] == pytest.approx(stretch, rel=1e-9)
+def test_swing_lands_slowly_over_its_footprint():
+    """With a landing of T_d = 30 ms at 40 mm/s passing the ground 15 ms early: the
+    horizontal travel is over (at rest on the footprint, to round-off) 30 ms before the
+    planned touchdown; from there the sole comes straight down at 40 mm/s with zero
+    acceleration, 0.6 mm above the ground, through it at t1 - 15 ms and on below it; the
+    path is twice differentiable across the switch (position, velocity and acceleration
+    continuous) and its derivatives match finite differences."""
+    p0, p1 = np.array([0.0, -0.088, 0.004]), np.array([0.386, -0.088, 0.0])
+    t0, t1, T_d, v, lead = 1.0, 1.33, 0.03, 0.04, 0.015
+    swing = swing_trajectory(p0, p1, t0, t1, 0.025, T_d, v, lead)
+    t_a = t1 - T_d
+    for t in (t_a, t_a + 0.01, t1, t1 + 0.05):
+        pos, vel, acc = swing(t)
+        assert pos[:2] == pytest.approx(p1[:2], abs=1e-12)
+        assert pos[2] == pytest.approx(p1[2] + v * (T_d - lead) - v * (t - t_a), abs=1e-12)
+        assert vel == pytest.approx([0.0, 0.0, -v], abs=1e-12) and not acc.any()
+    assert swing(t1 - lead)[0][2] == pytest.approx(p1[2], abs=1e-12)
+    before = swing(t_a - 1e-9)
+    for k in range(3):
+        assert before[k] == pytest.approx(swing(t_a)[k], abs=1e-6)
+    assert np.allclose(swing(t0 - 0.1)[0], p0) and np.allclose(swing(t0 + 1e-9)[1], 0.0, atol=1e-12)
     h = 1e-6
-    for t in np.linspace(1.01, 1.32, 7):
-        pos, vel, acc = aimed(t)
-        assert np.allclose((aimed(t + h)[0] - aimed(t - h)[0]) / (2 * h), vel, atol=1e-6)
-        assert np.allclose((aimed(t + h)[1] - aimed(t - h)[1]) / (2 * h), acc, atol=1e-4)
-    above = swing_trajectory(p0, p1 + [0.0, 0.0, 0.01], 1.0, 1.33, ground=0.0, **kwargs)
-    unaimed = swing_trajectory(p0, p1 + [0.0, 0.0, 0.01], 1.0, 1.33, **kwargs)
-    for t in times:
-        assert np.array_equal(above(t)[0], unaimed(t)[0])
+    for t in np.linspace(t0 + 0.01, t_a - 0.01, 9):
+        pos, vel, acc = swing(t)
+        assert np.allclose((swing(t + h)[0] - swing(t - h)[0]) / (2 * h), vel, atol=1e-6)
+        assert np.allclose((swing(t + h)[1] - swing(t - h)[1]) / (2 * h), acc, atol=1e-4)
+    heights = np.array([swing(t)[0][2] for t in np.linspace(t0, t1, 661)])
+    assert heights.max() == pytest.approx(0.025 + 0.5 * (p0[2] + p1[2]), abs=3e-3)
+    assert heights.min() >= p1[2] - v * lead - 1e-12  # never below the ground before it
 
 
 @pytest.mark.parametrize(
@@ -259,6 +256,12 @@ def test_other_validation_errors():
         swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, clearance=-0.01)
     with pytest.raises(ValueError, match="p1"):
         swing_trajectory(np.zeros(3), np.ones(2), 0.0, 1.0)
+    with pytest.raises(ValueError, match="landing_time must be shorter than the swing's 1 s"):
+        swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, landing_time=1.0)
+    with pytest.raises(ValueError, match="landing_speed"):
+        swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, landing_speed=np.nan)
+    with pytest.raises(ValueError, match=r"landing_lead must be in \[0, landing_time = 0.03\]"):
+        swing_trajectory(np.zeros(3), np.ones(3), 0.0, 1.0, landing_time=0.03, landing_lead=0.05)
     with pytest.raises(ValueError, match=r"dip must be a finite height >= 0 m, got -0.01"):
         com_height(plan_footsteps(GaitParameters(), LEFT0, RIGHT0), 0.9, -0.01)
 

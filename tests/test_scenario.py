@@ -69,6 +69,18 @@ BAD = {
     "gain under its old key": ("[controller]\nkp_com = 90.0\n", "now gains.kp_com"),
     "renamed gait key": ("[gait]\nstep_adjustment = 0.05\n", "now gait.step_adjustment_limit"),
     "removed swing option": ("[gait]\nswing_ramp = 0.05\n", "gait.swing_ramp was removed"),
+    "removed touchdown depth": (
+        "[gait]\ntouchdown_depth = 0.005\n",
+        "gait.touchdown_depth was removed: the swing ends in a straight descent",
+    ),
+    "landing longer than the swing": (
+        "[gait]\nstep_period = 0.3\nlanding_time = 0.19\n",
+        "gait.landing_time: expected less than the swing's 0.165 s",
+    ),
+    "landing lead past the landing": (
+        "[gait]\nlanding_time = 0.02\nlanding_lead = 0.03\n",
+        "gait.landing_lead: expected at most gait.landing_time (0.02 s)",
+    ),
     "push on an unknown body": (
         '[[pushes]]\nbody = "nosuchbody"\nforce = [10.0, 0.0, 0.0]\n',
         "pushes[0].body: unknown body 'nosuchbody'",

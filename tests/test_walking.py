@@ -219,7 +219,9 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert walk.gait.n_steps == 10
     walk = walk.replace(controller=replace(walk.controller, name=name))
     # not the controller's defaults, so that the wiring is what is tested
-    walk = walk.replace(gait=replace(walk.gait, touchdown_depth=0.003, com_dip=0.01))
+    walk = walk.replace(
+        gait=replace(walk.gait, landing_time=0.04, landing_speed=0.05, landing_lead=0.01, com_dip=0.01)
+    )
     walk = walk.replace(gains=replace(walk.gains, kp_com=90.0, torso_damping=0.04))
     world = experiment.make_world(walk)
     controller = experiment.build_controller(walk, experiment.controller_model(walk, world.wearer))
@@ -231,7 +233,8 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert controller.config.com_dip == walk.gait.com_dip == 0.01
     assert controller.config.gains.kp_com == walk.gains.kp_com == 90.0
     assert controller.config.gains.torso_damping == walk.gains.torso_damping == 0.04
-    assert controller.config.touchdown_depth == walk.gait.touchdown_depth
+    cfg = controller.config
+    assert (cfg.landing_time, cfg.landing_speed, cfg.landing_lead) == (0.04, 0.05, 0.01)
 
 
 def test_paper_run_writes_its_metrics(tmp_path) -> None:

@@ -1,25 +1,28 @@
-"""Swing-foot trajectory between liftoff and touchdown.
+"""Swing-foot trajectory between liftoff and touchdown: a slow landing.
 
 Frames and units: world frame (z up, x forward, y left); positions in m, velocities in m/s,
 accelerations in m/s^2, times in s.
 
-With the normalised time ``s = (t - t0) / (t1 - t0)``:
+The swing from ``p0`` (liftoff, ``t0``) to the footprint ``p1`` on the ground (touchdown,
+``t1``) ends in a *landing* of ``T_d = landing_time``: the horizontal travel is over at
+``t_a = t1 - T_d`` and the sole comes straight down at ``v = landing_speed`` from there,
+through the ground ``lead = landing_lead`` before ``t1`` (so that it lands by the planned
+time), and on below it if it has not landed (docs/experiments/031-slow-landing.md). With
+the normalised time ``s = (t - t0) / (t_a - t0)`` on ``[t0, t_a]``:
 
 * horizontal: ``(x, y) = p0 + q(s) (p1 - p0)`` with the quintic
-  ``q(s) = 10 s^3 - 15 s^4 + 6 s^5`` (minimum jerk, rest to rest; peak acceleration
-  5.77 d / T² over a distance d in a time T);
-* height: ``z = z0 + q(s) (z1 - z0) + h 64 s^3 (1 - s)^3`` with the clearance ``h``; the
-  bump has zero velocity and acceleration at both ends and its peak ``h`` at mid-swing.
-* aimed at the ground (``ground`` given, above ``z1``: a path that ends below the ground
-  so that the sole lands by ``t1``): the height path comes down through the ground at
-  ``s_g < 1``, where the horizontal profile has covered only ``q(s_g)`` of the travel, and
-  a sole that lands there lands short (5 % of the travel for ``h`` = 25 mm and ``z1``
-  5 mm below the ground). The horizontal travel is then stretched to
-  ``(p1 - p0) / q(s_g)``: the foot is over its footprint when its height path reaches the
-  ground, for a peak horizontal acceleration ``1 / q(s_g)`` times higher. The walking
-  controller always aims its swing (docs/experiments/004-swing-path.md).
+  ``q(s) = 10 s^3 - 15 s^4 + 6 s^5`` (minimum jerk, rest to rest);
+* height: ``z = z0 + D q(s) + V r(s) + h 64 s^3 (1 - s)^3``, where
+  ``r(s) = -s^3 (1 - s) (4 - 3 s)`` is the quintic with ``r(1) = r''(1) = 0``,
+  ``r'(1) = 1`` (zero at ``s = 0`` to the second derivative, like ``q``),
+  ``D = z1 + h_d - z0`` with the landing height ``h_d = v (T_d - lead)``, and
+  ``V = -v (t_a - t0)``: the height path arrives ``h_d`` above the ground moving down at
+  ``v`` with zero acceleration. The clearance bump ``h`` has zero velocity and
+  acceleration at both ends and its peak ``h`` at ``s = 1/2``;
+* from ``t_a`` on: ``z = z1 + h_d - v (t - t_a)``, at rest horizontally over ``p1``.
 
-Outside [t0, t1] the foot rests at the nearer endpoint (zero velocity and acceleration).
+Before ``t0`` the foot rests at ``p0``. ``T_d = v = 0`` is the plain quintic, ending at
+rest on ``p1`` at ``t1``.
 """
 
 from __future__ import annotations
@@ -27,7 +30,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import brentq
 
 __all__ = ["minimum_jerk", "swing_trajectory"]
 
@@ -43,32 +45,47 @@ def minimum_jerk(s: float) -> tuple[float, float, float]:
     )
 
 
+def unit_arrival_velocity(s: float) -> tuple[float, float, float]:
+    """The quintic ``r(s) = -4 s^3 + 7 s^4 - 3 s^5`` (``r(1) = r''(1) = 0``, ``r'(1) = 1``)
+    and its first two derivatives in s."""
+    return (
+        s**3 * (-4.0 + 7.0 * s - 3.0 * s**2),
+        s**2 * (-12.0 + 28.0 * s - 15.0 * s**2),
+        s * (-24.0 + 84.0 * s - 60.0 * s**2),
+    )
+
+
 def swing_trajectory(
     p0: np.ndarray,
     p1: np.ndarray,
     t0: float,
     t1: float,
-    clearance: float = 0.05,
-    ground: float | None = None,
+    clearance: float = 0.025,
+    landing_time: float = 0.0,
+    landing_speed: float = 0.0,
+    landing_lead: float = 0.0,
 ) -> Callable[[float], SwingSample]:
-    """Swing-foot trajectory from ``p0`` at ``t0`` to ``p1`` at ``t1``.
+    """Swing-foot trajectory from ``p0`` at ``t0`` to the footprint ``p1`` at ``t1``.
 
     Args:
-        p0, p1: (3,) world liftoff and touchdown positions of the foot, m.
-        t0, t1: liftoff and touchdown times, s (t1 > t0).
-        clearance: height of the bump above the straight line at mid-swing, m (>= 0).
-        ground: None, or the height of the ground, m: with ``p1`` below it, the
-            horizontal travel is stretched so that the foot is over ``p1`` where its
-            height path comes down through the ground (module docstring).
+        p0, p1: (3,) world liftoff position of the foot and its footprint (on the ground),
+            m.
+        t0, t1: liftoff and planned touchdown times, s (t1 > t0).
+        clearance: height of the bump above the path at mid-travel, m (>= 0).
+        landing_time: ``T_d``, how long before ``t1`` the horizontal travel ends and the
+            straight descent starts, s (``0 <= T_d < t1 - t0``).
+        landing_speed: ``v``, the speed of that descent, m/s (>= 0).
+        landing_lead: how long before ``t1`` the descent passes ``p1``'s height, s
+            (``0 <= lead <= T_d``).
 
     Returns:
         A function of the time t (s) giving the foot's (3,) position (m), velocity (m/s) and
-        acceleration (m/s^2), clamped outside [t0, t1] (at ``p1``, or past it along the
-        stretched horizontal travel when aimed at the ground).
+        acceleration (m/s^2): at rest on ``p0`` before ``t0``, descending at ``v`` over
+        ``p1`` after ``t1 - T_d`` (module docstring).
 
     Raises:
-        ValueError: a position that is not a finite 3-vector, ``t1 <= t0``, or a negative
-            or non-finite clearance, naming the argument.
+        ValueError: a position that is not a finite 3-vector, ``t1 <= t0``, or a clearance
+            or landing parameter outside its range, naming the argument.
     """
     p0 = np.asarray(p0, dtype=float)
     p1 = np.asarray(p1, dtype=float)
@@ -77,36 +94,49 @@ def swing_trajectory(
             raise ValueError(f"{name} must be a finite (3,) position, got {p!r}")
     if not t1 > t0:
         raise ValueError(f"t1 must be > t0, got t0 = {t0} s, t1 = {t1} s")
-    if not (np.isfinite(clearance) and clearance >= 0.0):
-        raise ValueError(f"clearance must be finite and >= 0 m, got {clearance}")
-    duration = t1 - t0
-    delta = p1 - p0
-    up = np.array([0.0, 0.0, 1.0])
-    horizontal = np.array([1.0, 1.0, 0.0])
-
-    def height(s: float) -> float:
-        return p0[2] + minimum_jerk(s)[0] * delta[2] + 64.0 * clearance * (s * (1.0 - s)) ** 3
-
-    end = p1
-    if ground is not None and height(0.5) > ground > p1[2]:
-        # The height path falls monotonically through the ground on (1/2, 1).
-        s_ground = brentq(lambda s: height(s) - ground, 0.5, 1.0, xtol=1e-12)
-        delta = delta * (up + horizontal / minimum_jerk(s_ground)[0])
-        end = p0 + delta
+    for name, value in (
+        ("clearance", clearance),
+        ("landing_time", landing_time),
+        ("landing_speed", landing_speed),
+    ):
+        if not (np.isfinite(value) and value >= 0.0):
+            raise ValueError(f"{name} must be finite and >= 0, got {value}")
+    if not landing_time < t1 - t0:
+        raise ValueError(
+            f"landing_time must be shorter than the swing's {t1 - t0:g} s, got {landing_time} s"
+        )
+    if not 0.0 <= landing_lead <= landing_time:
+        raise ValueError(
+            f"landing_lead must be in [0, landing_time = {landing_time:g}] s, got {landing_lead}"
+        )
+    t_a = t1 - landing_time
+    duration = t_a - t0
+    h_d = landing_speed * (landing_time - landing_lead)
+    travel = (p1 - p0) * np.array([1.0, 1.0, 0.0])
+    D = p1[2] + h_d - p0[2]
+    V = -landing_speed * duration
+    descent = np.array([0.0, 0.0, -landing_speed])
 
     def sample(t: float) -> SwingSample:
         """Position (m), velocity (m/s) and acceleration (m/s^2) of the foot at ``t`` (s)."""
-        if t <= t0 or t >= t1:
-            return (p0 if t <= t0 else end).copy(), np.zeros(3), np.zeros(3)
+        if t <= t0:
+            return p0.copy(), np.zeros(3), np.zeros(3)
+        if t >= t_a:
+            z = p1[2] + h_d - landing_speed * (t - t_a)
+            return np.array([p1[0], p1[1], z]), descent.copy(), np.zeros(3)
         s = (t - t0) / duration
         q, dq, ddq = minimum_jerk(s)
+        r, dr, ddr = unit_arrival_velocity(s)
         u = s * (1.0 - s)
         bump = 64.0 * clearance * u**3
         dbump = 192.0 * clearance * u**2 * (1.0 - 2.0 * s)
         ddbump = 384.0 * clearance * u * ((1.0 - 2.0 * s) ** 2 - u)
-        pos = p0 + q * delta + bump * up
-        vel = (dq * delta + dbump * up) / duration
-        acc = (ddq * delta + ddbump * up) / duration**2
+        pos = p0 + q * travel
+        vel = dq * travel / duration
+        acc = ddq * travel / duration**2
+        pos[2] = p0[2] + D * q + V * r + bump
+        vel[2] = (D * dq + V * dr + dbump) / duration
+        acc[2] = (D * ddq + V * ddr + ddbump) / duration**2
         return pos, vel, acc
 
     return sample

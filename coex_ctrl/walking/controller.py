@@ -49,8 +49,12 @@ class WalkingConfig:
         com_dip: how far the CoM height reference comes down in each double support, m
             (0: the standing CoM height throughout;
             docs/experiments/003-bent-knees-com-dip.md).
-        touchdown_depth: the swing path ends this far below the ground, m, so that the
-            sole lands (and its sensor reports contact) by the planned time.
+        landing_time: the swing's last part, a straight descent over the footprint, s
+            (:func:`coex_ctrl.gait.swing_trajectory`;
+            docs/experiments/031-slow-landing.md).
+        landing_speed: the speed of that descent, m/s.
+        landing_lead: how long before the planned touchdown the descent passes the
+            ground, s, so that the sole lands (and its sensor reports contact) by then.
         step_adjustment_limit: largest move of the footprints along x by one DCM step
             adjustment, m (0: the plan's footprints;
             docs/experiments/006-dcm-step-adjustment.md).
@@ -61,8 +65,7 @@ class WalkingConfig:
             carries at most that share of it (:class:`coex_ctrl.contacts.FlatFootContact`).
         zmp_inset: how far inside the sole centre lines the single-support ZMP reference
             lies, m (docs/experiments/002-zmp-inset.md).
-        descent_speed: how fast a late swing foot, or a lost stance sole, keeps
-            descending, m/s.
+        descent_speed: how fast a lost stance sole is brought back down, m/s.
         touchdown_radius: how close to its footprint (horizontally, m) a swing sole must be
             for a contact before the planned touchdown to end the swing
             (docs/experiments/005-touchdown-radius.md).
@@ -88,13 +91,15 @@ class WalkingConfig:
     gains: Gains = field(default_factory=Gains)
     clearance: float = 0.025
     com_dip: float = 0.0
-    touchdown_depth: float = 0.005
     step_adjustment_limit: float = 0.0
     kp_swing: float = 400.0
     kd_swing: float = 40.0
     ramp_time: float = 0.05
     sole_load: float = 2.5
     zmp_inset: float = 0.040
+    landing_time: float = 0.03
+    landing_speed: float = 0.04
+    landing_lead: float = 0.015
     descent_speed: float = 0.2
     touchdown_radius: float = 0.06
     sensor_ticks: int = 2
@@ -181,7 +186,7 @@ class WalkingController:
 
     def _support(self, tau: float) -> Support:
         """The phase machine's soles and the swing reference at plan time ``tau``."""
-        cfg, phases = self.config, self.phases
+        phases = self.phases
         swinging = phases.swinging_sole()
         released = {
             f: c.weight != 0.0
@@ -190,12 +195,7 @@ class WalkingController:
         }
         swing = None
         if swinging is not None:
-            pos, vel, acc = phases.swing_path(tau)
-            t_touchdown = phases.plan.steps[phases.step_index].t_touchdown
-            if tau > t_touchdown:  # late: the foot keeps descending
-                pos = pos - np.array([0.0, 0.0, cfg.descent_speed * (tau - t_touchdown)])
-                vel = np.array([0.0, 0.0, -cfg.descent_speed])
-            swing = (pos, vel, acc)
+            swing = phases.swing_path(tau)
         return Support(swinging, released, swing)
 
     def _wrench_reference(self, share: float | None) -> np.ndarray | None:

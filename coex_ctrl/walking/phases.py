@@ -8,14 +8,16 @@ Double support, left support, right support, on a footstep plan run in *plan tim
   its bounded wrench but leaves the physics level's stance rows,
   :mod:`coex_ctrl.contacts`), then it swings along a quintic path
   (:func:`coex_ctrl.gait.swing_trajectory`) from where it really lifted off to its
-  footprint, ``touchdown_depth`` below the ground, aimed so that the sole is over the
-  footprint where the path meets the ground (docs/experiments/004-swing-path.md).
+  footprint on the ground, the last ``landing_time`` of it a straight descent at
+  ``landing_speed`` that passes the ground ``landing_lead`` before the planned touchdown
+  (docs/experiments/031-slow-landing.md).
 - **Touchdown.** Detected by the sole's sensor once half of the swing has passed and the
   sole is within ``touchdown_radius`` of its footprint (early touchdown: the swing ends
   there; a contact further away is a scuff and the swing goes on,
   docs/experiments/005-touchdown-radius.md), or, at the planned time without contact,
-  after the foot keeps descending at ``descent_speed`` for at most ``max_delay`` (late
-  touchdown: the plan waits; a contact then counts wherever it is).
+  after waiting at most ``max_delay`` (late touchdown: the plan waits, the swing target
+  held at its planned-time value, just below the ground, still moving down at
+  ``landing_speed``; a contact then counts wherever it is).
 - **A lost stance sole.** A planned stance sole that its sensor sees off the ground for
   ``sensor_ticks`` ticks is released, brought back down level and taken back when it
   touches again; it keeps its horizontal place meanwhile
@@ -47,9 +49,10 @@ class PhaseTiming(Protocol):
 
     ramp_time: float
     clearance: float
-    touchdown_depth: float
+    landing_time: float
+    landing_speed: float
+    landing_lead: float
     touchdown_radius: float
-    descent_speed: float
     max_delay: float
     sensor_ticks: int
     dt: float
@@ -120,9 +123,16 @@ class PhaseMachine:
                     step = self.plan.steps[self.step_index]
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
-                p1 = np.array([*step.position, self.ground - cfg.touchdown_depth])
+                p1 = np.array([*step.position, self.ground])
                 self.swing_path = swing_trajectory(
-                    p0, p1, t_lift, step.t_touchdown, cfg.clearance, self.ground
+                    p0,
+                    p1,
+                    t_lift,
+                    step.t_touchdown,
+                    cfg.clearance,
+                    cfg.landing_time,
+                    cfg.landing_speed,
+                    cfg.landing_lead,
                 )
         elif self.swinging is not None:
             step = steps[self.step_index]
