@@ -43,6 +43,7 @@ __all__ = [
     "paper_scores",
     "write_metrics",
     "zmp_margin",
+    "zmp_settling",
 ]
 
 _SATURATION_TOL = 1e-9  # N m: |tau_cmd| above |tau| by more than this means the motor saturated
@@ -113,21 +114,33 @@ def paper_scores(
         ValueError: if ``trace.rate_hz`` is not a whole multiple of ``rate_hz``, or
             ``window`` or ``stride`` is not a whole number of samples.
     """
+    signals = {
+        "zmp_x_p2p": trace.zmp[:, 0],
+        "zmp_y_p2p": trace.zmp[:, 1],
+        "pitch_rate_p2p": trace.torso_pitch_rate,
+    }
+    return _windowed_p2p(trace, signals, t_start, window, stride, rate_hz)
+
+
+def _windowed_p2p(
+    trace: Trace,
+    signals: Mapping[str, np.ndarray],
+    t_start: float,
+    window: float,
+    stride: float,
+    rate_hz: float,
+) -> dict[str, float]:
+    """:func:`paper_scores` of the (N,) ``signals`` sampled as ``trace``."""
     factor = _whole(trace.rate_hz / rate_hz, f"trace rate / scoring rate ({trace.rate_hz:g} Hz)")
     W = _whole(window * rate_hz, "window * rate_hz")
     S = _whole(stride * rate_hz, "stride * rate_hz")
     i0 = int(np.searchsorted(trace.t, t_start - 1e-3 / trace.rate_hz, side="left"))
-    signals = {
-        "zmp_x_p2p": trace.zmp[i0::factor, 0],
-        "zmp_y_p2p": trace.zmp[i0::factor, 1],
-        "pitch_rate_p2p": trace.torso_pitch_rate[i0::factor],
-    }
     M = len(trace.t[i0::factor])
     n_windows = (M - W) // S + 1 if M >= W else 0
     scores: dict[str, float] = {"n_windows": n_windows}
     index = S * np.arange(n_windows)[:, None] + np.arange(W)[None, :]
     for key, x in signals.items():
-        xw = np.asarray(x, dtype=float)[index]
+        xw = np.asarray(x, dtype=float)[i0::factor][index]
         finite = np.isfinite(xw)
         valid = finite.any(axis=1)
         if not valid.any():
@@ -137,6 +150,38 @@ def paper_scores(
         lo = np.where(finite, xw, np.inf).min(axis=1)
         scores[key] = float(np.mean((hi - lo)[valid]))
     return scores
+
+
+def zmp_settling(trace: Trace, settle: float = 0.05, t_start: float = 4.0) -> dict[str, float]:
+    """How closely the measured x ZMP follows its reference once each touchdown is over.
+
+    Over the samples from ``t_start`` on (s) with both ZMPs finite, leaving out those
+    within ``settle`` after a touchdown (s; ``trace.touchdowns``, as the sensors saw it):
+
+    Returns:
+        ``"x_error_max"`` and ``"x_error_p99"``: the largest and the 99th percentile of
+        ``|zmp_x - zmp_ref_x|``, m (NaN without such a sample); ``"x_p2p_ratio"``: the
+        paper's windowed peak-to-peak of ``zmp_x`` (:func:`paper_scores`, all samples)
+        over that of ``zmp_ref_x`` in the same windows.
+    """
+    t = np.asarray(trace.t, dtype=float)
+    error = np.abs(np.asarray(trace.zmp[:, 0] - trace.zmp_ref[:, 0], dtype=float))
+    keep = np.isfinite(error) & (t >= t_start - 1e-9)
+    for t_k in np.asarray(trace.touchdowns, dtype=float).reshape(-1, 5)[:, 0]:
+        keep &= ~((t >= t_k - 1e-9) & (t < t_k + settle - 1e-9))
+    p2p = _windowed_p2p(
+        trace,
+        {"zmp": trace.zmp[:, 0], "ref": trace.zmp_ref[:, 0]},
+        t_start,
+        window=1.2,
+        stride=0.6,
+        rate_hz=100.0,
+    )
+    return {
+        "x_error_max": float(error[keep].max()) if keep.any() else math.nan,
+        "x_error_p99": float(np.percentile(error[keep], 99)) if keep.any() else math.nan,
+        "x_p2p_ratio": p2p["zmp"] / p2p["ref"] if p2p["ref"] > 0.0 else math.nan,
+    }
 
 
 def _polygon_signed_distance(p: np.ndarray, points: np.ndarray) -> float:
@@ -328,6 +373,7 @@ def compute_metrics(
         ``"touchdowns"``: the run's touchdowns (:func:`sim.touchdowns.touchdown_summary`:
             count, re-contacts, median and largest sole speed down and along the floor at
             the first sensed contact, m/s, and impact, N).
+        ``"zmp_settling"``: :func:`zmp_settling` (m, m, ratio).
         ``"com_height_mean"``: mean height of the CoM over the samples, m.
         ``"foot_half_size"``: half length and half width of the sole rectangle, m.
         ``"samples"``: number of samples; ``"rate_hz"``: their rate, Hz.
@@ -355,6 +401,7 @@ def compute_metrics(
         },
         "diagnostics": _diagnostics(trace.diagnostics),
         "touchdowns": touchdown_summary(trace.touchdowns, trace.recontacts),
+        "zmp_settling": zmp_settling(trace),
         "com_height_mean": _finite_mean(np.asarray(trace.com, dtype=float)[:, 2]),
         "foot_half_size": [float(x) for x in trace.foot_half_size],
         "samples": n,

@@ -9,7 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.metrics import RunOutcome, compute_metrics, paper_scores, write_metrics, zmp_margin
+from sim.metrics import (
+    RunOutcome,
+    compute_metrics,
+    paper_scores,
+    write_metrics,
+    zmp_margin,
+    zmp_settling,
+)
 from sim.trace import Trace
 
 NBODY = 2
@@ -353,3 +360,32 @@ def test_ticks_that_hit_the_qp_budget_are_counted() -> None:
     assert d["qp_budget_hit_ticks"] == 3
     assert "qp_budget_hit" not in d
     assert d["qp_levels_skipped"]["max"] == 2.0
+
+
+def test_zmp_settling_leaves_out_the_50_ms_after_each_touchdown() -> None:
+    """A reference stepping 0.2 m every 0.6 s, the ZMP 1 cm ahead of it with a 10 cm kick
+    back for 40 ms after each touchdown: the largest error from 50 ms after a touchdown is
+    the 1 cm; a touchdown missing from the log leaves its kick in (9 cm); the peak-to-peak
+    ratio is the windowed ZMP's over the reference's, by the masks of
+    :func:`reference_scores`, above 1 by the kicks."""
+    rate = 100.0
+    t = times(12.0, rate)
+    ref = 0.2 * np.floor(t / 0.6)
+    x = ref + 0.01
+    touchdowns = np.arange(1.0, 12.0, 0.6)
+    for t_k in touchdowns:
+        x[(t >= t_k - 1e-9) & (t < t_k + 0.04 - 1e-9)] -= 0.1
+    zmp, zmp_ref = np.zeros((len(t), 3)), np.zeros((len(t), 3))
+    zmp[:, 0], zmp_ref[:, 0] = x, ref
+    events = np.zeros((len(touchdowns), 5))
+    events[:, 0] = touchdowns
+    trace = make_trace(t, rate, zmp=zmp, zmp_ref=zmp_ref, touchdowns=events)
+    settling = zmp_settling(trace)
+    assert settling["x_error_max"] == pytest.approx(0.01)
+    assert settling["x_error_p99"] == pytest.approx(0.01)
+    expected = reference_scores(t, x)[0] / reference_scores(t, ref)[0]
+    assert settling["x_p2p_ratio"] == pytest.approx(expected, rel=1e-12)
+    assert settling["x_p2p_ratio"] > 1.0
+    missing = np.delete(events, np.flatnonzero(np.isclose(touchdowns, 4.6)), axis=0)
+    trace = make_trace(t, rate, zmp=zmp, zmp_ref=zmp_ref, touchdowns=missing)
+    assert zmp_settling(trace)["x_error_max"] == pytest.approx(0.09)

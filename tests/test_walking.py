@@ -220,7 +220,9 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     walk = walk.replace(controller=replace(walk.controller, name=name))
     # not the controller's defaults, so that the wiring is what is tested
     walk = walk.replace(
-        gait=replace(walk.gait, landing_time=0.04, landing_speed=0.05, landing_lead=0.01, com_dip=0.01)
+        gait=replace(
+            walk.gait, landing_time=0.04, landing_speed=0.05, landing_lead=0.01, com_dip=0.01
+        )
     )
     walk = walk.replace(gains=replace(walk.gains, kp_com=90.0, torso_damping=0.04))
     world = experiment.make_world(walk)
