@@ -58,12 +58,16 @@ def test_a_walk_logs_one_touchdown_a_step_with_the_soles_speed_before_it():
     speeds match a backward difference of the traced sole positions over the tick before
     the contact (to 0.03 m/s; the log's are MuJoCo's site velocities), and its impact is
     the largest normal force the trace has for that sole in the 50 ms after (to 10 %; the
-    log reads the sensor, the trace MuJoCo's contact force)."""
+    log reads the sensor, the trace MuJoCo's contact force). The soles land slowly: at
+    most 0.05 m/s down and 0.02 m/s along the floor at the first sensed contact (the
+    walking-quality targets; 0.035 and 0.013 at most here), with an impact under two
+    weights."""
     scenario = load_scenario(FREE)
     scenario = scenario.replace(
         wearer=8, duration=5.0, log=dataclasses.replace(scenario.log, rate_hz=1000.0)
     )
-    result, metrics, _ = experiment.simulate_scenario(scenario)
+    result, metrics, world = experiment.simulate_scenario(scenario)
+    weight = float(world.model.body_subtreemass[0]) * 9.81
     trace = result.trace
     events = trace.touchdowns
     assert len(events) == metrics["diagnostics"]["steps_done"]["max"] > 0
@@ -76,3 +80,5 @@ def test_a_walk_logs_one_touchdown_a_step_with_the_soles_speed_before_it():
         assert along == pytest.approx(np.hypot(v[0], v[1]), abs=0.03)
         window = trace.foot_force[i : i + 51, int(foot), 2]
         assert impact == pytest.approx(window.max(), rel=0.1)
+        assert down <= 0.05 and along <= 0.02, (t, down, along)
+        assert impact < 2.0 * weight, (t, impact)

@@ -58,7 +58,9 @@ class WalkingConfig:
         step_adjustment_limit: largest move of the footprints along x by one DCM step
             adjustment, m (0: the plan's footprints;
             docs/experiments/006-dcm-step-adjustment.md).
-        kp_swing, kd_swing: swing-sole position and orientation task, 1/s², 1/s.
+        kp_swing, kd_swing: swing-sole position and orientation task, 1/s², 1/s: stiff
+            enough that the sole follows its slow landing on a model whose legs are not
+            the wearer's (docs/experiments/031-slow-landing.md).
         ramp_time: contact force ramp at liftoff and touchdown, s.
         sole_load: the largest normal force of a sole in full contact, in the model's
             weights ``m g``; the ramps scale it, so that a sole being added or released
@@ -92,8 +94,8 @@ class WalkingConfig:
     clearance: float = 0.025
     com_dip: float = 0.0
     step_adjustment_limit: float = 0.0
-    kp_swing: float = 400.0
-    kd_swing: float = 40.0
+    kp_swing: float = 1600.0
+    kd_swing: float = 80.0
     ramp_time: float = 0.05
     sole_load: float = 2.5
     zmp_inset: float = 0.040
