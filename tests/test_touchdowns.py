@@ -60,7 +60,7 @@ def test_a_walk_logs_one_touchdown_a_step_with_the_soles_speed_before_it():
     the largest normal force the trace has for that sole in the 50 ms after (to 10 %; the
     log reads the sensor, the trace MuJoCo's contact force). The soles land slowly: at
     most 0.05 m/s down and 0.02 m/s along the floor at the first sensed contact (the
-    walking-quality targets; 0.035 and 0.013 at most here), with an impact under two
+    walking-quality targets; 0.041 and 0.005 at most here), with an impact under two
     weights."""
     scenario = load_scenario(FREE)
     scenario = scenario.replace(

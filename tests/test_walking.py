@@ -289,8 +289,8 @@ def test_pushed_paper_walk_stands_8_s(controller: str, wearer: int, tmp_path) ->
 
 def test_free_paper_walk_lands_within_a_centimetre(tmp_path) -> None:
     """scenarios/paper_free.toml for 8 s (0.193 m steps), ZIF, wearer 8, the nominal
-    wearer's model: no fall, and every touchdown within 1 cm of its footprint (0.1 to
-    0.5 mm: the horizontal travel is over before the slow landing starts)."""
+    wearer's model: no fall, and every touchdown within 1 cm of its footprint (0.2 to
+    0.3 mm: the horizontal travel is over before the slow landing starts)."""
     from dataclasses import replace
     from pathlib import Path
 
