@@ -25,15 +25,19 @@ in [0, 1] is the contact's ramp: adding a contact raises it from 0 to 1 over
 ``ramp_time`` seconds, removing one lowers it to 0, so that the sole's load comes and
 goes continuously; a sole with weight 0 has no wrench variables at all (an unloaded sole
 is the cone's apex, a degenerate vertex where all 16 rows meet). A sole being removed
-(``releasing``) keeps its bounded wrench, but the physics level no longer holds it
-still: with both soles flat the CoM sits between them, outside the sole about to carry
-it alone, so the robot must start to roll towards the swing side as the load leaves the
-other sole, which a fixed sole would forbid. The controller holds a releasing sole with
-a task instead.
+(``releasing``) is bounded by ``weight * load`` as well, ``load`` its normal force when
+the removal began: ``f_max`` is a few body weights, and without that bound the sole could
+drop its load in the first ticks of the ramp and the other take it as a kick
+(docs/experiments/032-liftoff-and-leg-momentum.md). It keeps its bounded wrench, but the
+physics level no longer holds it still: with both soles flat the CoM sits between them,
+outside the sole about to carry it alone, so the robot must start to roll towards the
+swing side as the load leaves the other sole, which a fixed sole would forbid. The
+controller holds a releasing sole with a task instead.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +63,8 @@ class FlatFootContact:
             so that it bounds the sole's load while the sole is added or removed.
         ramp_time: time to add or remove the contact, s.
         weight: current ramp value in [0, 1] (1: fully in contact).
+        load: the normal force when the current removal began, N (infinite when it was
+            not given): a releasing sole carries at most ``weight * load``.
     """
 
     frame: str
@@ -69,6 +75,7 @@ class FlatFootContact:
     f_max: float = 8000.0
     ramp_time: float = 0.05
     weight: float = 1.0
+    load: float = math.inf
     _target: float = field(default=1.0, init=False, repr=False)
 
     n_wrench = 6  # [f; τ] in the sole's axes
@@ -89,9 +96,16 @@ class FlatFootContact:
         """Ramping out: the sole still carries force but is no longer held by physics."""
         return self._target < self.weight
 
-    def ramp_to(self, target: float) -> None:
-        """Start ramping the weight towards ``target`` (0: remove, 1: add)."""
-        self._target = min(max(float(target), 0.0), 1.0)
+    def ramp_to(self, target: float, load: float | None = None) -> None:
+        """Start ramping the weight towards ``target`` (0: remove, 1: add).
+
+        ``load``: the sole's normal force now, N (its sensor's); a removal that starts
+        here keeps the sole's force under ``weight * load`` (None: no such bound).
+        """
+        target = min(max(float(target), 0.0), 1.0)
+        if target < self._target:
+            self.load = math.inf if load is None else max(float(load), 0.0)
+        self._target = target
 
     def advance(self, dt: float) -> None:
         """Move the weight towards its target by ``dt / ramp_time``."""
@@ -108,16 +122,18 @@ class FlatFootContact:
     def wrench_constraints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(C, lower, upper)`` on the sole wrench ``[f; τ]`` (sole axes, N and N m):
         the 16 cone rows of :func:`wrench_cone` as ``-inf <= C w <= 0``, then the normal
-        force ``f_min <= f_z <= weight * f_max``. Constant in the sole's axes but for the
-        ramp."""
+        force ``f_min <= f_z <= weight * f_max`` (and ``<= weight * load`` while
+        releasing). Constant in the sole's axes but for the ramp."""
         return sole_constraints(self.parameters())
 
     def parameters(self) -> np.ndarray:
         """(5,) what :func:`sole_constraints` takes: half length, half width (m), ``mu``,
-        ``f_min`` and ``weight * f_max`` (N)."""
-        return np.array(
-            [self.half_length, self.half_width, self.mu, self.f_min, self.f_max * self.weight]
-        )
+        ``f_min`` and the normal force's upper bound (N): ``weight * f_max``, and at most
+        ``weight * load`` while releasing (but never below ``f_min``)."""
+        f_upper = self.weight * self.f_max
+        if self.releasing:
+            f_upper = max(min(f_upper, self.weight * self.load), self.f_min)
+        return np.array([self.half_length, self.half_width, self.mu, self.f_min, f_upper])
 
 
 @njit(cache=True)

@@ -13,6 +13,7 @@ width the measured distance between the initial sole lines.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field, replace
 
@@ -28,7 +29,8 @@ from coex_ctrl.interface import Command, State
 from coex_ctrl.model import RobotModel
 from coex_ctrl.wbc import WholeBodyQP
 
-from .phases import PHASES, SOLE, PhaseMachine
+from .leg_momentum import LegMomentum
+from .phases import PHASES, SOLE, PhaseMachine, swing_path
 from .references import GaitReferences
 from .stack import Support, WalkingTasks, walking_levels
 
@@ -141,7 +143,12 @@ class WalkingController:
         )
         weight = model.total_mass * -model.gravity[2]
         self.contacts = {
-            f: FlatFootContact(f, mu=cfg.mu, f_max=cfg.sole_load * weight, ramp_time=cfg.ramp_time)
+            f: FlatFootContact(
+                f,
+                mu=cfg.mu,
+                f_max=cfg.sole_load * weight,
+                ramp_time=cfg.ramp_time,
+            )
             for f in SOLE.values()
         }
         self.wbc = WholeBodyQP(
@@ -154,6 +161,14 @@ class WalkingController:
             budget=cfg.budget,
         )
         self.fallback = SafeFallback(model, q_posture)
+        q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], self.q_posture))
+        soles = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
+        self.leg_momentum = LegMomentum(
+            model,
+            q_standing,
+            self._plan(soles.pos["l_sole"], soles.pos["r_sole"]),
+            functools.partial(swing_path, cfg),
+        )
         self.phases: PhaseMachine | None = None
         self.references: GaitReferences | None = None
         self.tasks: WalkingTasks | None = None
@@ -169,15 +184,22 @@ class WalkingController:
         """Plan from the initial soles; start the references at the measured CoM."""
         cfg = self.config
         left, right = kin.pos["l_sole"], kin.pos["r_sole"]
-        width = float(np.linalg.norm((left - right)[:2]))
-        plan = plan_footsteps(replace(cfg.gait, step_width=width), left[:2], right[:2])
-        self.references = GaitReferences(plan, kin, self.model.gravity, cfg)
+        plan = self._plan(left, right)
+        self.references = GaitReferences(
+            plan, kin, self.model.gravity, cfg, self.leg_momentum.zmp_offset
+        )
         self.phases = PhaseMachine(plan, self.contacts, self.references.ground, cfg)
         R = kin.rot["l_sole"]
         yaw = np.arctan2(R[1, 0], R[0, 0])
         c, s = np.cos(yaw), np.sin(yaw)
         heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.tasks = WalkingTasks(self.q_posture, heading, cfg.gains, cfg.kp_swing, cfg.kd_swing)
+
+    def _plan(self, left: np.ndarray, right: np.ndarray) -> FootstepPlan:
+        """The footstep plan from the soles ``left`` and ``right`` (world, m), its step
+        width their distance."""
+        width = float(np.linalg.norm((left - right)[:2]))
+        return plan_footsteps(replace(self.config.gait, step_width=width), left[:2], right[:2])
 
     def _adjust_footsteps(self, state: State, kin: kinematics.Kinematics) -> None:
         """Move the next footprint, and those after it, by the sagittal DCM error of the

@@ -4,8 +4,8 @@ Double support, left support, right support, on a footstep plan run in *plan tim
 ``τ = t - delay``, where ``delay`` grows while a late touchdown is awaited.
 
 - **Liftoff.** A sole leaves the problem through its contact ramp: its normal-force bound
-  falls to zero over ``ramp_time`` before the plan's liftoff (a sole being released keeps
-  its bounded wrench but leaves the physics level's stance rows,
+  falls from its sensed load to zero over ``ramp_time`` before the plan's liftoff (a sole
+  being released keeps its bounded wrench but leaves the physics level's stance rows,
   :mod:`coex_ctrl.contacts`), then it swings along a quintic path
   (:func:`coex_ctrl.gait.swing_trajectory`) from where it really lifted off to its
   footprint on the ground, the last ``landing_time`` of it a straight descent at
@@ -35,10 +35,11 @@ import numpy as np
 
 from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.gait import FootstepPlan, swing_trajectory
+from coex_ctrl.gait.swing import SwingSample
 from coex_ctrl.interface import State
 from coex_ctrl.kinematics import Kinematics
 
-__all__ = ["PHASES", "SOLE", "PhaseMachine", "PhaseTiming"]
+__all__ = ["PHASES", "SOLE", "PhaseMachine", "PhaseTiming", "swing_path"]
 
 SOLE = {"left": "l_sole", "right": "r_sole"}
 PHASES = {"double": 0, "left": 1, "right": 2}  # the "phase" diagnostic's values
@@ -56,6 +57,18 @@ class PhaseTiming(Protocol):
     max_delay: float
     sensor_ticks: int
     dt: float
+
+
+def swing_path(
+    config: PhaseTiming, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float
+) -> Callable[[float], SwingSample]:
+    """The swing from ``p0`` at ``t0`` to the footprint ``p1`` at ``t1`` (world, m; plan
+    times, s): :func:`coex_ctrl.gait.swing_trajectory` with the configuration's clearance
+    and landing."""
+    cfg = config
+    return swing_trajectory(
+        p0, p1, t0, t1, cfg.clearance, cfg.landing_time, cfg.landing_speed, cfg.landing_lead
+    )
 
 
 class PhaseMachine:
@@ -116,7 +129,7 @@ class PhaseMachine:
             contact = self.contacts[SOLE[step.side]]
             t_lift = step.t_liftoff
             if tau >= t_lift - cfg.ramp_time:
-                contact.ramp_to(0.0)
+                contact.ramp_to(0.0, state.feet[SOLE[step.side]].wrench[2])
             if contact.weight == 0.0 and tau >= t_lift:
                 if before_liftoff is not None:
                     before_liftoff()
@@ -124,16 +137,7 @@ class PhaseMachine:
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
                 p1 = np.array([*step.position, self.ground])
-                self.swing_path = swing_trajectory(
-                    p0,
-                    p1,
-                    t_lift,
-                    step.t_touchdown,
-                    cfg.clearance,
-                    cfg.landing_time,
-                    cfg.landing_speed,
-                    cfg.landing_lead,
-                )
+                self.swing_path = swing_path(cfg, p0, p1, t_lift, step.t_touchdown)
         elif self.swinging is not None:
             step = steps[self.step_index]
             sole = SOLE[step.side]
@@ -178,7 +182,7 @@ class PhaseMachine:
             else:
                 self.disagree[sole] = 0
             if self.disagree[sole] >= self.config.sensor_ticks:
-                contact.ramp_to(0.0 if held else 1.0)
+                contact.ramp_to(0.0 if held else 1.0, state.feet[sole].wrench[2])
                 self.disagree[sole] = 0
 
     def holds(self, sole: str) -> bool:

@@ -7,9 +7,11 @@ CoM height, and the DCM step adjustment.
   the CoP can start to hold it, with the pelvis roll within about ±10°
   (docs/experiments/002-zmp-inset.md).
 - **CoM.** The Kajita 2003 preview servo (:class:`coex_ctrl.gait.PreviewController`),
-  stepped online, both horizontal axes, at a height that comes down by ``com_dip`` in
-  each double support (:func:`coex_ctrl.gait.com_height`), which keeps both knees bent
-  through long steps (docs/experiments/003-bent-knees-com-dip.md).
+  stepped online, both horizontal axes, on the cart-table ZMP that puts the whole body's
+  on the reference: the plan's ZMP plus the shift of the planned swings' leg momentum
+  (``leg_offset``; :mod:`coex_ctrl.walking.leg_momentum`), at a height that comes down
+  by ``com_dip`` in each double support (:func:`coex_ctrl.gait.com_height`), which keeps
+  both knees bent through long steps (docs/experiments/003-bent-knees-com-dip.md).
 - **DCM step adjustment** (``step_adjustment_limit`` > 0; off by default,
   docs/experiments/006-dcm-step-adjustment.md). The divergent component of motion
   ``ξ = c + ċ / ω`` moves away from the ZMP as ``ξ̇ = ω (ξ - p)``: an error
@@ -24,6 +26,7 @@ Frames: world (z up, x forward); positions m, times s (plan time).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -52,10 +55,14 @@ class GaitReferences:
         kin: the kinematics at the first tick (soles and CoM).
         gravity: (3,) gravity of the model, m/s².
         config: the walking configuration (:class:`ReferenceConfig`'s fields).
+        leg_offset: ``(plan, times) -> (len(times), 2)``, the leg momentum's ZMP shift
+            (m) the servo's cart-table ZMP adds to the reference, or None for none
+            (:meth:`coex_ctrl.walking.leg_momentum.LegMomentum.zmp_offset`).
 
     Attributes:
         zmp_table: (N, 2) ZMP reference sampled every tick from plan time 0 to the preview
             horizon past the plan's end, m.
+        cart_table: (N, 2) what the servo tracks: ``zmp_table`` plus the leg offset, m.
         servo: (3, 2) the servo's CoM position, velocity and acceleration (x, y).
         omega: natural frequency of the linear inverted pendulum, rad/s.
         ground: height of the floor under the initial soles, m.
@@ -63,9 +70,15 @@ class GaitReferences:
     """
 
     def __init__(
-        self, plan: FootstepPlan, kin: Kinematics, gravity: np.ndarray, config: ReferenceConfig
+        self,
+        plan: FootstepPlan,
+        kin: Kinematics,
+        gravity: np.ndarray,
+        config: ReferenceConfig,
+        leg_offset: Callable[[FootstepPlan, np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.config = cfg = config
+        self.leg_offset = leg_offset
         left, right = kin.pos["l_sole"], kin.pos["r_sole"]
         self.y_mid = 0.5 * (left[1] + right[1])
         self.half_width = 0.5 * float(np.linalg.norm((left - right)[:2]))
@@ -84,12 +97,16 @@ class GaitReferences:
 
     def _zmp_reference(self, plan: FootstepPlan) -> np.ndarray:
         """(N, 2) ZMP reference of ``plan``, m, its sideways part pulled ``zmp_inset``
-        inside the sole lines (the straight plan's lines are y_mid ± half_width)."""
+        inside the sole lines (the straight plan's lines are y_mid ± half_width); sets
+        :attr:`cart_table` with it."""
         cfg = self.config
         n = round((plan.duration + cfg.preview_time) / cfg.dt) + 2
         table = zmp_reference(plan, np.arange(n) * cfg.dt)
         inset = 1.0 - cfg.zmp_inset / self.half_width
         table[:, 1] = self.y_mid + inset * (table[:, 1] - self.y_mid)
+        self.cart_table = table
+        if self.leg_offset is not None:
+            self.cart_table = table + self.leg_offset(plan, np.arange(n) * cfg.dt)
         return table
 
     def advance(self, tau: float) -> np.ndarray:
@@ -98,11 +115,11 @@ class GaitReferences:
         k = min(round(tau / self.config.dt), len(self.zmp_table) - 1)
         p = self.preview
         n = p.G_p.size
-        window = self.zmp_table[k + 1 : k + 1 + n]
+        window = self.cart_table[k + 1 : k + 1 + n]
         if len(window) < n:
-            window = np.vstack([window, np.repeat(self.zmp_table[-1:], n - len(window), 0)])
+            window = np.vstack([window, np.repeat(self.cart_table[-1:], n - len(window), 0)])
         zmp_now = self.zmp_table[k]
-        self.servo_error += p.C @ self.servo - zmp_now
+        self.servo_error += p.C @ self.servo - self.cart_table[k]
         jerk = -p.K_i * self.servo_error - p.K_x @ self.servo - p.G_p @ window
         self.servo = p.A @ self.servo + np.outer(p.B, jerk)
         return zmp_now

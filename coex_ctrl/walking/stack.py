@@ -4,7 +4,8 @@ Level 0, physics, is :mod:`coex_ctrl.wbc`'s (with the soles' sideways spacing le
 double support, :func:`coex_ctrl.wbc.stance_rows`). Below it, highest first:
 
 1. **feet**: the swing sole's x, y, z and pitch (its yaw is the stance foot's: no hip
-   yaw), a released sole's motion damped out, a lost one brought down; in single support
+   yaw), a released sole's motion damped out (along x and z, in roll and pitch), a lost
+   one brought down; in single support
    the torso's pitch upright too;
 2. **CoM** (ZIF, BAC) or centroidal momentum rate (CMC), with the torso's pitch in double
    support: the torso's pitch shares a level with what moves the CoM
@@ -33,10 +34,16 @@ from coex_ctrl.wbc import TaskLevel
 
 from .phases import SOLE
 
-__all__ = ["SWING_AXES", "WalkingTasks", "walking_levels"]
+__all__ = ["RELEASE_AXES", "SWING_AXES", "WalkingTasks", "walking_levels"]
 
 # The swing sole's rows: no hip yaw, and its roll on a level of its own below the CoM.
 SWING_AXES = ("x", "y", "z", "pitch")
+# A released sole that still carries load: the rows a held pair of flat soles keeps. Its
+# sideways distance from the stance sole (blocked at second order only) and its yaw
+# (blocked entirely) are what :func:`coex_ctrl.wbc.stance_rows` leaves out; damping them
+# too asked the nearly singular rows for motion, and the CoM level gave way at every
+# liftoff (docs/experiments/032-liftoff-and-leg-momentum.md).
+RELEASE_AXES = ("x", "z", "roll", "pitch")
 
 
 class WalkingTasks:
@@ -139,9 +146,9 @@ def walking_levels(
             task.velocity = np.array([0.0, 0.0, -descent_speed, 0.0, 0.0, 0.0])
             task.axes = SWING_AXES
             rolls.append(tasks.sole_roll[f])
-        else:  # still loaded: its motion damped out
+        else:  # still loaded: its motion damped out, on the rows a held sole keeps
             task.velocity = np.zeros(6)
-            task.axes = None
+            task.axes = RELEASE_AXES
         feet.append(task)
     if support.swing is not None:
         pos, vel, acc = support.swing
