@@ -102,3 +102,27 @@ def test_wrench_constraints_bound_the_normal_force_by_the_ramp() -> None:
     assert np.array_equal(C[-1], [0, 0, 1, 0, 0, 0])
     assert (lower[-1], upper[-1]) == (5.0, 250.0)
     assert np.all(upper[:-1] == 0.0) and np.all(np.isneginf(lower[:-1]))
+
+
+def test_a_release_bounds_the_normal_force_by_the_ramp_times_its_load() -> None:
+    """Removing a sole that carries 400 N bounds it by ``weight * 400`` all the way down
+    (the few weights of ``f_max`` would not bind until the ramp's last ticks); adding it
+    back lifts that bound; a removal without a load has only ``f_max``'s, and the bound
+    never goes below ``f_min``."""
+    sole = FlatFootContact("sole", f_min=5.0, f_max=3000.0, ramp_time=0.05)
+    sole.ramp_to(0.0, load=400.0)
+    for k in range(1, 50):
+        sole.advance(0.001)
+        sole.ramp_to(0.0, load=10.0)  # the phase machine asks again every tick
+        _, lower, upper = sole.wrench_constraints()
+        weight = 1.0 - k / 50
+        assert sole.releasing and sole.weight == pytest.approx(weight)
+        assert lower[-1] == 5.0
+        assert upper[-1] == pytest.approx(max(400.0 * weight, 5.0))
+    sole.ramp_to(1.0)
+    sole.advance(0.001)
+    assert not sole.releasing
+    assert sole.wrench_constraints()[2][-1] == pytest.approx(3000.0 * sole.weight)
+    sole.ramp_to(0.0)
+    sole.advance(0.001)
+    assert sole.wrench_constraints()[2][-1] == pytest.approx(3000.0 * sole.weight)

@@ -1,4 +1,5 @@
-"""The touchdown log: rises of the sensed contact flags, the sole's speed before, the impact."""
+"""The touchdown log (rises of the sensed contact flags, the sole's speed before, the
+impact) and how a walk's soles come down and leave the floor."""
 
 from __future__ import annotations
 
@@ -53,22 +54,26 @@ def test_the_first_tick_is_no_touchdown():
     assert log.events().shape == (0, 5) and log.recontacts == 0
 
 
-def test_a_walk_logs_one_touchdown_a_step_with_the_soles_speed_before_it():
-    """The paper's free walk, 5 s, traced at 1 kHz: one touchdown a step taken; each one's
-    speeds match a backward difference of the traced sole positions over the tick before
-    the contact (to 0.03 m/s; the log's are MuJoCo's site velocities), and its impact is
-    the largest normal force the trace has for that sole in the 50 ms after (to 10 %; the
-    log reads the sensor, the trace MuJoCo's contact force). The soles land slowly: at
-    most 0.05 m/s down and 0.02 m/s along the floor at the first sensed contact (the
-    walking-quality targets; 0.041 and 0.005 at most here), with an impact under two
-    weights."""
+@pytest.fixture(scope="module")
+def free_walk():
+    """The paper's free walk, wearer 8, 5 s, traced at 1 kHz."""
     scenario = load_scenario(FREE)
     scenario = scenario.replace(
         wearer=8, duration=5.0, log=dataclasses.replace(scenario.log, rate_hz=1000.0)
     )
     result, metrics, world = experiment.simulate_scenario(scenario)
-    weight = float(world.model.body_subtreemass[0]) * 9.81
-    trace = result.trace
+    return result.trace, metrics, float(world.model.body_subtreemass[0]) * 9.81
+
+
+def test_a_walk_logs_one_touchdown_a_step_with_the_soles_speed_before_it(free_walk):
+    """One touchdown a step taken; each one's speeds match a backward difference of the
+    traced sole positions over the tick before the contact (to 0.03 m/s; the log's are
+    MuJoCo's site velocities), and its impact is the largest normal force the trace has
+    for that sole in the 50 ms after (to 10 %; the log reads the sensor, the trace
+    MuJoCo's contact force). The soles land slowly: at most 0.05 m/s down and 0.02 m/s
+    along the floor at the first sensed contact (the walking-quality targets; 0.041 and
+    0.005 at most here), with an impact under two weights."""
+    trace, metrics, weight = free_walk
     events = trace.touchdowns
     assert len(events) == metrics["diagnostics"]["steps_done"]["max"] > 0
     assert metrics["touchdowns"]["count"] == len(events)
@@ -82,3 +87,25 @@ def test_a_walk_logs_one_touchdown_a_step_with_the_soles_speed_before_it():
         assert impact == pytest.approx(window.max(), rel=0.1)
         assert down <= 0.05 and along <= 0.02, (t, down, along)
         assert impact < 2.0 * weight, (t, impact)
+
+
+def test_a_liftoff_hands_the_load_over_along_the_ramp(free_walk):
+    """Over the 50 ms release ramp before each liftoff, the trailing sole's normal force
+    stays under its ramp, the force it had when the ramp began scaled down linearly to
+    zero (within 0.1 weights; 66 N at most here), and the two soles together carry 0.85 to
+    1.2 weights (0.95 to 1.13 here): no kick. Before the release bound and axes of
+    docs/experiments/032-liftoff-and-leg-momentum.md the trailing sole dropped its load
+    in the first 10 ms of the ramp and the soles carried up to 1.6 weights. The ramp's
+    last 3 ticks are left out: the floor's contact compliance lags there."""
+    trace, _, weight = free_walk
+    ramp = 50
+    phase = trace.diagnostics["phase"]
+    liftoffs = [i for i in np.flatnonzero(np.diff(phase) != 0) + 1 if phase[i] > 0]
+    assert len(liftoffs) >= 4
+    for i in liftoffs:
+        trailing = 1 if phase[i] == 1 else 0  # left support: the right sole lifts off
+        force = trace.foot_force[i - ramp : i - 2, :, 2]
+        bound = force[0, trailing] * (1.0 - np.arange(len(force)) / ramp)
+        assert (force[:, trailing] - bound).max() < 0.1 * weight, trace.t[i]
+        total = force.sum(axis=1) / weight
+        assert total.min() >= 0.85 and total.max() <= 1.2, (trace.t[i], total.min(), total.max())

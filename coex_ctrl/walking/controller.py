@@ -65,8 +65,11 @@ class WalkingConfig:
             the wearer's (docs/experiments/031-slow-landing.md).
         ramp_time: contact force ramp at liftoff and touchdown, s.
         sole_load: the largest normal force of a sole in full contact, in the model's
-            weights ``m g``; the ramps scale it, so that a sole being added or released
-            carries at most that share of it (:class:`coex_ctrl.contacts.FlatFootContact`).
+            weights ``m g``; the ramps scale it, so that a sole being added carries at
+            most that share of it, and a sole being released at most its ramp weight
+            times the load it had when its release began
+            (:class:`coex_ctrl.contacts.FlatFootContact`;
+            docs/experiments/032-liftoff-and-leg-momentum.md).
         zmp_inset: how far inside the sole centre lines the single-support ZMP reference
             lies, m (docs/experiments/002-zmp-inset.md).
         descent_speed: how fast a lost stance sole is brought back down, m/s.
@@ -120,11 +123,13 @@ class WalkingController:
     """Walks a footstep plan on the task-priority stack.
 
     The plan, the references and the tasks are made at the first tick, from the measured
-    soles and CoM.
+    soles and CoM; the swing leg's momentum over the plan's steps
+    (:class:`coex_ctrl.walking.leg_momentum.LegMomentum`, for the preview servo's
+    reference) at construction, from the model standing in ``q_posture``.
 
     Args:
         model: the controller's model (of the exo and the wearer it assumes).
-        q_posture: (nv - 6,) joint posture, rad.
+        q_posture: (nv - 6,) joint posture, rad: a standing pose, both soles flat.
         config: gait, gains and options.
 
     Raises:

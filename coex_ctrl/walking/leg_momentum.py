@@ -11,7 +11,7 @@ plans puts the ZMP on the reference. A swing leg brought forward in a third of a
 is not ``L̇ = 0``: its angular momentum about the CoM moves the ZMP by ``L̇_y / (M g)``,
 about as far as the sole is long, and with the swing above the CoM in the priorities the
 CoM gives way and the centre of pressure ends at the toe and the heel
-(docs/experiments/032-leg-momentum.md). The servo is given the cart-table ZMP that puts
+(docs/experiments/032-liftoff-and-leg-momentum.md). The servo is given the cart-table ZMP that puts
 the real one on the reference, ``p_ref + (L̇_y, -L̇_x) / (M g)``, with ``L̇`` the planned
 swing's: the model's swing leg walked along its planned path relative to a pelvis that
 translates, from the midpoint of the soles at liftoff to their midpoint at touchdown, at
@@ -27,6 +27,7 @@ Frames: world (z up, x forward); positions m, times s (plan time).
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,12 +37,39 @@ from coex_ctrl.gait.swing import SwingSample
 from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import rotation_log
 
-__all__ = ["LegMomentum"]
+__all__ = ["LegMomentum", "SwingMomentum"]
 
 SAMPLE_TIME = 0.005  # s, the swing's samples for L and its rate
 _SOLE = {"left": "l_sole", "right": "r_sole"}
 _ROWS = [0, 1, 2, 4]  # the sole's x, y, z and pitch: four joints per leg
+_DAMPING = 1e-4  # of the Newton steps, m
 SwingPath = Callable[[np.ndarray, np.ndarray, float, float], Callable[[float], SwingSample]]
+
+
+@dataclass(frozen=True)
+class SwingMomentum:
+    """One swing of the model's leg, sampled every ``SAMPLE_TIME`` from just before its
+    liftoff to just after its touchdown (the model's pelvis fixed, the swing leg moving).
+
+    Attributes:
+        times: (n,) sample times from the liftoff, s.
+        q: (n, nq) the model's configurations.
+        v: (n, nv) its generalized velocities (the swing leg's joints' only), central
+            differences of ``q``; zero at the first and last sample.
+        L: (n, 2) the angular momentum about the CoM, x and y (world), N m s.
+        rate: (n, 2) its rate, N m (zero on the two samples at either end).
+        reach_error: the largest distance of the sole from its path (m, and rad in
+            pitch) over the samples: non-zero where the model's leg cannot reach it
+            (knees nearly straight), its momentum then that of the leg stretched
+            towards it.
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    L: np.ndarray
+    rate: np.ndarray
+    reach_error: float
 
 
 class LegMomentum:
@@ -56,8 +84,8 @@ class LegMomentum:
             :func:`coex_ctrl.walking.phases.swing_path`).
 
     Attributes:
-        swings: per step, the sample times from its liftoff (s) and the (n, 2) ``L̇_x,
-            L̇_y`` of its leg, N m.
+        swings: per step of ``plan``, its :class:`SwingMomentum` (steps alike share one).
+
     """
 
     def __init__(
@@ -69,8 +97,8 @@ class LegMomentum:
         ground = 0.5 * (start.pos["l_sole"][2] + start.pos["r_sole"][2])
         self.weight = model.total_mass * -model.gravity[2]
         soles = {side: start.pos[f][:2].copy() for side, f in _SOLE.items()}
-        shapes: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-        self.swings = []
+        shapes: dict[tuple, SwingMomentum] = {}
+        self.swings: list[SwingMomentum] = []
         for step in plan.steps:
             stance = soles["left" if step.side == "right" else "right"]
             p0, p1 = soles[step.side] - stance, np.asarray(step.position, float) - stance
@@ -79,7 +107,7 @@ class LegMomentum:
             key = (step.side, *np.round(np.r_[p0, p1, T], 6))
             if key not in shapes:
                 path = swing_path(np.array([*p0, ground]), np.array([*p1, ground]), 0.0, T)
-                shapes[key] = _swing_rate(model, q, start, mid, step.side, path, T)
+                shapes[key] = _swing(model, q, start, mid, step.side, path, T)
             self.swings.append(shapes[key])
 
     def zmp_offset(self, plan: FootstepPlan, times: np.ndarray) -> np.ndarray:
@@ -96,15 +124,15 @@ class LegMomentum:
                 f"{len(self.swings)}"
             )
         out = np.zeros((len(times), 2))
-        for step, (s, rate) in zip(plan.steps, self.swings, strict=True):
+        for step, swing in zip(plan.steps, self.swings, strict=True):
             inside = (times >= step.t_liftoff) & (times <= step.t_touchdown)
             local = times[inside] - step.t_liftoff
-            out[inside, 0] = np.interp(local, s, rate[:, 1]) / self.weight
-            out[inside, 1] = -np.interp(local, s, rate[:, 0]) / self.weight
+            out[inside, 0] = np.interp(local, swing.times, swing.rate[:, 1]) / self.weight
+            out[inside, 1] = -np.interp(local, swing.times, swing.rate[:, 0]) / self.weight
         return out
 
 
-def _swing_rate(
+def _swing(
     model: RobotModel,
     q_start: np.ndarray,
     start: kinematics.Kinematics,
@@ -112,10 +140,10 @@ def _swing_rate(
     side: str,
     path: Callable[[float], SwingSample],
     T: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Sample times from liftoff and the (n, 2) ``L̇_x, L̇_y`` of one swing, N m: the
-    model's pelvis fixed over ``mid``, the swing sole on ``path`` (relative to the stance
-    sole) minus the pelvis's travel, its joints by Newton steps from ``q_start``'s."""
+) -> SwingMomentum:
+    """One swing: the model's pelvis fixed over ``mid``, the swing sole on ``path``
+    (relative to the stance sole) minus the pelvis's travel, its joints by Newton steps
+    from ``q_start``'s."""
     sole = _SOLE[side]
     joints = [i for i, n in enumerate(model.joint_names) if n.startswith(side[0] + "_")]
     iq, iv = [7 + i for i in joints], [6 + i for i in joints]
@@ -127,24 +155,25 @@ def _swing_rate(
     q = q_start.copy()
     qs = np.empty((len(s), model.nq))
     zero = np.zeros(model.nv)
+    reach = 0.0
     for k, t in enumerate(s):
         target = path(min(max(t, 0.0), T))[0].copy()
         target[:2] += mid - (hip0 + (t / T) * (hip1 - hip0))
-        for _ in range(20):
+        for _ in range(30):  # damped Newton steps: out of reach, the leg stretches towards it
             kin = kinematics.compute(model, q, zero, [sole])
             e = np.r_[target - kin.pos[sole], rotation_log(R0 @ kin.rot[sole].T)][_ROWS]
             if np.abs(e).max() < 1e-10:
                 break
-            q[iq] += np.linalg.lstsq(kin.J[sole][_ROWS][:, iv], e, rcond=None)[0]
-        else:
-            raise ValueError(f"the {side} sole cannot follow its swing at t = {t:.3f} s")
+            J = kin.J[sole][_ROWS][:, iv]
+            q[iq] += J.T @ np.linalg.solve(J @ J.T + _DAMPING**2 * np.eye(len(e)), e)
+        reach = max(reach, float(np.abs(e).max()))
         qs[k] = q
+    v = np.zeros((len(s), model.nv))
+    v[1:-1, iv] = (qs[2:, iq] - qs[:-2, iq]) / (2.0 * SAMPLE_TIME)
     L = np.zeros((len(s), 2))
     for k in range(1, len(s) - 1):
-        v = np.zeros(model.nv)
-        v[iv] = (qs[k + 1, iq] - qs[k - 1, iq]) / (2.0 * SAMPLE_TIME)
-        A_G, _ = dynamics.compute_all_terms(model, qs[k], v, centroidal=True).centroidal
-        L[k] = A_G[3:5] @ v
+        A_G, _ = dynamics.compute_all_terms(model, qs[k], v[k], centroidal=True).centroidal
+        L[k] = A_G[3:5] @ v[k]
     rate = np.gradient(L, SAMPLE_TIME, axis=0)
     rate[:2] = rate[-2:] = 0.0
-    return s, rate
+    return SwingMomentum(s, qs, v, L, rate, reach)
