@@ -31,6 +31,7 @@ with ``[K_i, K_x] = (r + B̃ᵀ P B̃)^-1 B̃ᵀ P Ã``, ``G_p(1) = -K_i`` and, 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.linalg import solve_discrete_are
 
 __all__ = ["PreviewController"]
@@ -114,19 +115,34 @@ class PreviewController:
             raise ValueError(f"zmp_ref must be (N, 2) with N >= 1, got {zmp_ref.shape}")
         if c0.shape != (2,):
             raise ValueError(f"c0 must be (2,), got {c0.shape}")
-        n, n_preview = zmp_ref.shape[0], self.G_p.size
-        padded = np.vstack([zmp_ref, np.repeat(zmp_ref[-1:], n_preview, axis=0)])
-        state = np.zeros((3, 2))
-        state[0] = c0
-        error_sum = np.zeros(2)
-        states = np.empty((n, 3, 2))
-        for k in range(n):
-            states[k] = state
-            error_sum += self.C @ state - zmp_ref[k]
-            jerk = (
-                -self.K_i * error_sum
-                - self.K_x @ state
-                - self.G_p @ padded[k + 1 : k + 1 + n_preview]
-            )
-            state = self.A @ state + np.outer(self.B, jerk)
+        padded = np.vstack([zmp_ref, np.repeat(zmp_ref[-1:], self.G_p.size, axis=0)])
+        states = _servo(self.A, self.B, self.C, self.K_i, self.K_x, self.G_p, padded, c0)
         return states[:, 0], states[:, 1], states[:, 2], np.einsum("j,kjd->kd", self.C, states)
+
+
+@njit(cache=True)
+def _servo(
+    A: np.ndarray,
+    B: np.ndarray,
+    C: np.ndarray,
+    K_i: float,
+    K_x: np.ndarray,
+    G_p: np.ndarray,
+    padded: np.ndarray,
+    c0: np.ndarray,
+) -> np.ndarray:
+    """:meth:`PreviewController.com_trajectory`'s loop compiled: (N, 3, 2) the states
+    over the reference ``padded`` (its last ``len(G_p)`` samples the preview's padding),
+    from rest at ``c0``."""
+    n_preview = len(G_p)
+    n = len(padded) - n_preview
+    state = np.zeros((3, 2))
+    state[0] = c0
+    error_sum = np.zeros(2)
+    states = np.empty((n, 3, 2))
+    for k in range(n):
+        states[k] = state
+        error_sum += C @ state - padded[k]
+        jerk = -K_i * error_sum - K_x @ state - G_p @ padded[k + 1 : k + 1 + n_preview]
+        state = A @ state + np.outer(B, jerk)
+    return states

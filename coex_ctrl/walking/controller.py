@@ -29,8 +29,8 @@ from coex_ctrl.interface import Command, State
 from coex_ctrl.model import RobotModel
 from coex_ctrl.wbc import WholeBodyQP
 
-from .leg_momentum import LegMomentum
 from .phases import PHASES, SOLE, PhaseMachine, swing_path
+from .planned_momentum import PlannedMomentum
 from .references import GaitReferences
 from .stack import Support, WalkingTasks, walking_levels
 
@@ -80,6 +80,10 @@ class WalkingConfig:
             before it is released (or taken back).
         sole_damping: velocity damping of the stance-sole rows, 1/s
             (:class:`coex_ctrl.wbc.WholeBodyQP`).
+        joint_limit_horizon: the horizon of the joint-limit acceleration bounds, s
+            (:class:`coex_ctrl.wbc.WholeBodyQP`): at 0.1 s the trailing knee's bound, as it
+            straightens at the liftoff, took the CoM level's freedom in single support
+            (docs/experiments/033-planned-momentum.md).
         max_delay: longest wait for a late touchdown before the contact is forced, s.
         preview_time: preview horizon of the CoM servo, s.
         mu: friction coefficient of the contacts.
@@ -111,6 +115,7 @@ class WalkingConfig:
     touchdown_radius: float = 0.06
     sensor_ticks: int = 2
     sole_damping: float = 20.0
+    joint_limit_horizon: float = 0.05
     max_delay: float = 0.15
     preview_time: float = 1.6
     mu: float = 0.7
@@ -123,8 +128,8 @@ class WalkingController:
     """Walks a footstep plan on the task-priority stack.
 
     The plan, the references and the tasks are made at the first tick, from the measured
-    soles and CoM; the swing leg's momentum over the plan's steps
-    (:class:`coex_ctrl.walking.leg_momentum.LegMomentum`, for the preview servo's
+    soles and CoM; the planned walk's angular momentum
+    (:class:`coex_ctrl.walking.planned_momentum.PlannedMomentum`, for the preview servo's
     reference) at construction, from the model standing in ``q_posture``.
 
     Args:
@@ -163,16 +168,19 @@ class WalkingController:
             solver=cfg.solver,
             with_centroidal=self.feedback.needs_centroidal,
             sole_damping=cfg.sole_damping,
+            joint_limit_horizon=cfg.joint_limit_horizon,
             budget=cfg.budget,
         )
         self.fallback = SafeFallback(model, q_posture)
         q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], self.q_posture))
-        soles = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
-        self.leg_momentum = LegMomentum(
+        standing = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
+        plan = self._plan(standing.pos["l_sole"], standing.pos["r_sole"])
+        self.momentum = PlannedMomentum(
             model,
             q_standing,
-            self._plan(soles.pos["l_sole"], soles.pos["r_sole"]),
+            plan,
             functools.partial(swing_path, cfg),
+            lambda offset: GaitReferences(plan, standing, model.gravity, cfg, offset).com_plan(),
         )
         self.phases: PhaseMachine | None = None
         self.references: GaitReferences | None = None
@@ -191,7 +199,7 @@ class WalkingController:
         left, right = kin.pos["l_sole"], kin.pos["r_sole"]
         plan = self._plan(left, right)
         self.references = GaitReferences(
-            plan, kin, self.model.gravity, cfg, self.leg_momentum.zmp_offset
+            plan, kin, self.model.gravity, cfg, self.momentum.zmp_offset
         )
         self.phases = PhaseMachine(plan, self.contacts, self.references.ground, cfg)
         R = kin.rot["l_sole"]

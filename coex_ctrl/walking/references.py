@@ -8,8 +8,8 @@ CoM height, and the DCM step adjustment.
   (docs/experiments/002-zmp-inset.md).
 - **CoM.** The Kajita 2003 preview servo (:class:`coex_ctrl.gait.PreviewController`),
   stepped online, both horizontal axes, on the cart-table ZMP that puts the whole body's
-  on the reference: the plan's ZMP plus the shift of the planned swings' leg momentum
-  (``leg_offset``; :mod:`coex_ctrl.walking.leg_momentum`), at a height that comes down
+  on the reference: the plan's ZMP plus the shift of the planned walk's angular momentum
+  (``momentum_offset``; :mod:`coex_ctrl.walking.planned_momentum`), at a height that comes down
   by ``com_dip`` in each double support (:func:`coex_ctrl.gait.com_height`), which keeps
   both knees bent through long steps (docs/experiments/003-bent-knees-com-dip.md).
 - **DCM step adjustment** (``step_adjustment_limit`` > 0; off by default,
@@ -55,14 +55,14 @@ class GaitReferences:
         kin: the kinematics at the first tick (soles and CoM).
         gravity: (3,) gravity of the model, m/s².
         config: the walking configuration (:class:`ReferenceConfig`'s fields).
-        leg_offset: ``(plan, times) -> (len(times), 2)``, the leg momentum's ZMP shift
+        momentum_offset: ``(plan, times) -> (len(times), 2)``, the planned momentum's ZMP shift
             (m) the servo's cart-table ZMP adds to the reference, or None for none
-            (:meth:`coex_ctrl.walking.leg_momentum.LegMomentum.zmp_offset`).
+            (:meth:`coex_ctrl.walking.planned_momentum.PlannedMomentum.zmp_offset`).
 
     Attributes:
         zmp_table: (N, 2) ZMP reference sampled every tick from plan time 0 to the preview
             horizon past the plan's end, m.
-        cart_table: (N, 2) what the servo tracks: ``zmp_table`` plus the leg offset, m.
+        cart_table: (N, 2) what the servo tracks: ``zmp_table`` plus the momentum offset, m.
         servo: (3, 2) the servo's CoM position, velocity and acceleration (x, y).
         omega: natural frequency of the linear inverted pendulum, rad/s.
         ground: height of the floor under the initial soles, m.
@@ -75,10 +75,10 @@ class GaitReferences:
         kin: Kinematics,
         gravity: np.ndarray,
         config: ReferenceConfig,
-        leg_offset: Callable[[FootstepPlan, np.ndarray], np.ndarray] | None = None,
+        momentum_offset: Callable[[FootstepPlan, np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.config = cfg = config
-        self.leg_offset = leg_offset
+        self.momentum_offset = momentum_offset
         left, right = kin.pos["l_sole"], kin.pos["r_sole"]
         self.y_mid = 0.5 * (left[1] + right[1])
         self.half_width = 0.5 * float(np.linalg.norm((left - right)[:2]))
@@ -105,8 +105,8 @@ class GaitReferences:
         inset = 1.0 - cfg.zmp_inset / self.half_width
         table[:, 1] = self.y_mid + inset * (table[:, 1] - self.y_mid)
         self.cart_table = table
-        if self.leg_offset is not None:
-            self.cart_table = table + self.leg_offset(plan, np.arange(n) * cfg.dt)
+        if self.momentum_offset is not None:
+            self.cart_table = table + self.momentum_offset(plan, np.arange(n) * cfg.dt)
         return table
 
     def advance(self, tau: float) -> np.ndarray:
@@ -123,6 +123,18 @@ class GaitReferences:
         jerk = -p.K_i * self.servo_error - p.K_x @ self.servo - p.G_p @ window
         self.servo = p.A @ self.servo + np.outer(p.B, jerk)
         return zmp_now
+
+    def com_plan(self) -> Callable[[float], np.ndarray]:
+        """The CoM reference :meth:`advance` and :meth:`com` give over the whole plan when
+        plan time starts at 0 and follows the ticks: a function of plan time (s), the (3,)
+        world CoM, m (the end values after the plan)."""
+        xy, *_ = self.preview.com_trajectory(self.cart_table, self.servo[0])
+
+        def at(tau: float) -> np.ndarray:
+            k = min(max(round(tau / self.config.dt), 0), len(xy) - 1)
+            return np.array([*xy[k], self.height(tau)[0]])
+
+        return at
 
     def com(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The (3,) CoM reference, its velocity and acceleration at plan time ``tau``

@@ -1,0 +1,343 @@
+"""The planned walk's angular momentum in the ZMP reference: what the cart-table model
+leaves out.
+
+About the ZMP ``p`` on the ground, the moment balance of the whole body is (world axes,
+CoM ``c`` at height ``h`` above the ground, mass ``M``, centroidal angular momentum
+``L``, gravity ``g``)::
+
+    p_x = c_x - (h c̈_x + L̇_y / M) / (g + c̈_z),    p_y = c_y - (h c̈_y - L̇_x / M) / (g + c̈_z)
+
+The preview servo plans the cart-table part, ``c - h c̈ / g``; with ``L̇ = 0`` the CoM it
+plans puts the ZMP on the reference. The walk it plans is not ``L̇ = 0``: the swing leg
+brought forward in a third of a second, the stance leg and the pelvis rolling over the
+stance hip move the ZMP by ``(L̇_y, -L̇_x) / (M g)``, about as far as the sole is long
+(docs/experiments/032-liftoff-and-leg-momentum.md). The servo is given the cart-table ZMP
+that puts the real one on the reference, ``p_ref + (L̇_y, -L̇_x) / (M g)``, with ``L̇``
+the planned walk's: the model walked through the plan, every ``SAMPLE_TIME``, by inverse
+kinematics on Table I's Jacobians (the soles on their footprints and swing paths, the CoM
+on the servo's plan and the height path, the torso upright), ``L = A_G v`` from the
+centroidal map and ``L̇`` by central differences. The servo's CoM depends on the shift it
+is given, so the two are iterated, ``PASSES`` times from the plain reference. A
+prediction that moves the pelvis with the servo's CoM, rolls it over the stance hip and
+bends the stance leg as the walk does, where a swing leg alone under a pelvis carried at
+the standing height did not (docs/experiments/033-planned-momentum.md).
+
+Done once per model, for the plan's steps as the standing model would take them (same
+gait, so the same steps and timing as the walk's plan, wherever it starts).
+
+Frames: world (z up, x forward); positions m, times s (plan time).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+from coex_ctrl import kinematics
+from coex_ctrl.dynamics import _all_terms
+from coex_ctrl.gait import FootstepPlan
+from coex_ctrl.gait.swing import SwingSample
+from coex_ctrl.kinematics import _kinematics
+from coex_ctrl.model import RobotModel
+from coex_ctrl.spatial import quat_to_rot, rotation_log
+
+__all__ = ["PASSES", "SAMPLE_TIME", "PlannedMomentum"]
+
+SAMPLE_TIME = 0.01  # s, the walk's samples for L and its rate
+PASSES = 4  # servo and momentum iterated (docs/experiments/033-planned-momentum.md)
+_SOLES = ("l_sole", "r_sole")
+_SIDE = {"left": "l_sole", "right": "r_sole"}
+# Weights of the inverse kinematics' rows (_weights): the soles held, the CoM and the
+# torso's pitch, the swing sole's roll.
+_W_SOLE, _W_COM, _W_ROLL = 100.0, 10.0, 1.0
+_DAMPING = 1e-8  # of the Gauss-Newton steps
+_MAX_STEP = 0.1  # rad (or m): the largest change of a coordinate in one step
+_ITERATIONS = 20
+_TOLERANCE = 1e-6  # rad (or m): a step this small ends the iterations
+SwingPath = Callable[[np.ndarray, np.ndarray, float, float], Callable[[float], SwingSample]]
+ZmpOffset = Callable[[FootstepPlan, np.ndarray], np.ndarray]
+ComPlan = Callable[[ZmpOffset | None], Callable[[float], np.ndarray]]
+
+
+class PlannedMomentum:
+    """The ZMP shift ``(L̇_y, -L̇_x) / (M g)`` of the planned walk (module docstring).
+
+    Args:
+        model: the controller's model.
+        q: (nq,) a standing configuration of it, both soles flat on the ground.
+        plan: the footstep plan from the soles of ``q``.
+        swing_path: ``(p0, p1, t0, t1) -> path``, the swing path the phase machine makes
+            for a sole from ``p0`` to ``p1`` (world, m; plan times, s;
+            :func:`coex_ctrl.walking.phases.swing_path`).
+        com_plan: ``offset -> com``: the CoM reference (a function of plan time, (3,)
+            world, m) of the walk the references plan on ``plan`` from the CoM of ``q``
+            when the servo's ZMP is shifted by ``offset`` (None: not shifted;
+            :meth:`coex_ctrl.walking.references.GaitReferences.com_plan`).
+
+    Attributes:
+        times: (n,) the sample times, from 0 to the plan's end, s.
+        q: (n, nq) the model's configurations along the planned walk.
+        v: (n, nv) its generalized velocities, central differences of ``q`` (zero at
+            either end).
+        L: (n, 3) its angular momentum about the CoM, world axes, N m s.
+        rate: (n, 3) the rate of ``L``, N m.
+        fit_error: the largest distance of a sole from its pose and of the CoM from the
+            plan over the samples (m, and rad): non-zero where the model's legs cannot
+            reach them (a knee at its limit), the momentum then that of the legs
+            stretched towards them.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        q: np.ndarray,
+        plan: FootstepPlan,
+        swing_path: SwingPath,
+        com_plan: ComPlan,
+    ) -> None:
+        self.model = model
+        self.n_steps = len(plan.steps)
+        self.weight = model.total_mass * -model.gravity[2]
+        q = model.check_q(q)
+        start = kinematics.compute(model, q, np.zeros(model.nv), list(_SOLES))
+        self.times = np.arange(round(plan.duration / SAMPLE_TIME) + 1) * SAMPLE_TIME
+        soles, swinging = _sole_targets(plan, start, swing_path, self.times)
+        rotations = {f: start.rot[f] for f in _SOLES}
+        offset: ZmpOffset | None = None
+        for _ in range(PASSES):
+            com = com_plan(offset)
+            targets = np.array([com(t) for t in self.times])
+            self.q, self.fit_error = _walk(model, q, soles, rotations, swinging, targets)
+            self.v = _velocities(self.q, SAMPLE_TIME)
+            self.L = _momenta(
+                kinematics.tree(model),
+                model.gravity,
+                model.inertia,
+                model.armature,
+                self.q,
+                self.v,
+            )
+            self.rate = np.gradient(self.L, SAMPLE_TIME, axis=0)
+            self.rate[[0, -1]] = 0.0
+            offset = self.zmp_offset
+
+    def zmp_offset(self, plan: FootstepPlan, times: np.ndarray) -> np.ndarray:
+        """(len(times), 2) the shift at the plan times ``times`` (s), m; zero outside the
+        plan. ``plan`` is the walk's plan (the steps of the one given at
+        construction, placed and timed as it places and times them).
+
+        Raises:
+            ValueError: a plan with another number of steps.
+        """
+        if len(plan.steps) != self.n_steps:
+            raise ValueError(
+                f"plan has {len(plan.steps)} steps, the planned momentum was made for "
+                f"{self.n_steps}"
+            )
+        rate_x = np.interp(times, self.times, self.rate[:, 0], left=0.0, right=0.0)
+        rate_y = np.interp(times, self.times, self.rate[:, 1], left=0.0, right=0.0)
+        return np.column_stack((rate_y, -rate_x)) / self.weight
+
+
+def _sole_targets(
+    plan: FootstepPlan,
+    start: kinematics.Kinematics,
+    swing_path: SwingPath,
+    times: np.ndarray,
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Sole frame -> (n, 3) its planned position at ``times``: on its footprint, or on
+    its swing path between liftoff and touchdown; and (n,) the index in ``_SOLES`` of the
+    sole in the air, or -1."""
+    ground = 0.5 * (start.pos["l_sole"][2] + start.pos["r_sole"][2])
+    out = {f: np.repeat(start.pos[f][None], len(times), axis=0) for f in _SOLES}
+    swinging = np.full(len(times), -1)
+    for step in plan.steps:
+        sole = _SIDE[step.side]
+        p0 = np.array([*step.start, ground])
+        p1 = np.array([*step.position, ground])
+        path = swing_path(p0, p1, step.t_liftoff, step.t_touchdown)
+        in_air = (times > step.t_liftoff) & (times < step.t_touchdown)
+        out[sole][in_air] = [path(t)[0] for t in times[in_air]]
+        out[sole][times >= step.t_touchdown] = p1
+        swinging[in_air] = _SOLES.index(sole)
+    return out, swinging
+
+
+def _walk(
+    model: RobotModel,
+    q_start: np.ndarray,
+    soles: dict[str, np.ndarray],
+    rotations: dict[str, np.ndarray],
+    swinging: np.ndarray,
+    com: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """The configurations with the soles on ``soles`` (rotated as ``rotations``), the CoM
+    on ``com`` and the torso's pitch upright, sample by sample from ``q_start``
+    (:func:`_walk_kernel`); and the largest sole or CoM error left on the rows the stack
+    holds.
+
+    Args:
+        swinging: (n,) per sample the index in ``_SOLES`` of the sole in the air, or -1.
+    """
+    link, rotation, position = model.frame_arrays((*_SOLES, "torso"))
+    weights = np.array([_weights(side) for side in (-1, 0, 1)])
+    return _walk_kernel(
+        kinematics.tree(model),
+        link,
+        rotation,
+        position,
+        model.mass,
+        model.com,
+        model.q_lower,
+        model.q_upper,
+        q_start,
+        np.stack([soles[f] for f in _SOLES]),
+        np.stack([rotations[f] for f in _SOLES]),
+        swinging,
+        com,
+        weights,
+    )
+
+
+def _weights(swinging: int) -> np.ndarray:
+    """(16,) the weights of the inverse kinematics' rows (each sole's position and
+    rotation, the CoM, the torso's pitch) as the stack orders them
+    (:mod:`coex_ctrl.walking.stack`): a sole on the ground held; the swing sole's
+    position and pitch held, its roll below the CoM, its yaw left (it is the stance
+    foot's: no hip yaw); with both soles down, their mean sideways position and yaw held
+    (rows 1 and 5), their sideways distance nearly free (row 7: the physics level leaves
+    it to the motion, :func:`coex_ctrl.wbc.stance_rows`, and it is what lets the pelvis
+    roll) and their relative yaw left (row 11)."""
+    w = np.r_[np.full(12, _W_SOLE), np.full(3, _W_COM), _W_COM]
+    if swinging >= 0:
+        w[6 * swinging + 3], w[6 * swinging + 5] = _W_ROLL, 0.0
+    else:
+        w[7], w[11] = _W_ROLL, 0.0
+    return w
+
+
+@njit(cache=True)
+def _walk_kernel(
+    tree: tuple,
+    link: np.ndarray,
+    rotation: np.ndarray,
+    position: np.ndarray,
+    mass: np.ndarray,
+    com_local: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    q_start: np.ndarray,
+    soles: np.ndarray,
+    rotations: np.ndarray,
+    swinging: np.ndarray,
+    com: np.ndarray,
+    weights: np.ndarray,
+) -> tuple:
+    """:func:`_walk` compiled: per sample, from the previous samples' motion continued,
+    damped Gauss-Newton steps on the weighted rows (soles, CoM, torso pitch: frames 0, 1
+    and 2), no coordinate moved by more than ``_MAX_STEP`` in a step, the joints clamped
+    to their ranges."""
+    nq, n = len(q_start), len(com)
+    nv = nq - 1
+    zero = np.zeros(nv)
+    q = q_start.copy()
+    qs = np.empty((n, nq))
+    worst = 0.0
+    e = np.empty(16)
+    J = np.empty((16, nv))
+    for k in range(n):
+        if k >= 2:
+            q = _integrate(q, _difference(qs[k - 2], qs[k - 1]), q_lower, q_upper)
+        w = weights[swinging[k] + 1]
+        for _ in range(_ITERATIONS):
+            pos, rot, Jf, _, c, J_com, _ = _kinematics(
+                tree, q, zero, link, rotation, position, mass, com_local
+            )
+            for i in range(2):
+                e[6 * i : 6 * i + 3] = soles[i, k] - pos[i]
+                e[6 * i + 3 : 6 * i + 6] = rotation_log(rotations[i] @ rot[i].T)
+                J[6 * i : 6 * i + 6] = Jf[i]
+            e[12:15] = com[k] - c
+            J[12:15] = J_com
+            e[15] = rotation_log(rot[2].T)[1]
+            J[15] = Jf[2, 4]
+            if swinging[k] < 0:  # both down: the mean and the difference of y, of yaw
+                for a, b in ((1, 7), (5, 11)):
+                    e[a], e[b] = 0.5 * (e[a] + e[b]), 0.5 * (e[a] - e[b])
+                    mean, half = 0.5 * (J[a] + J[b]), 0.5 * (J[a] - J[b])
+                    J[a], J[b] = mean, half
+            A = J * np.expand_dims(w, 1)
+            dx = np.linalg.solve(A.T @ A + _DAMPING * np.eye(nv), A.T @ (e * w))
+            largest = np.abs(dx).max()
+            if largest > _MAX_STEP:
+                dx *= _MAX_STEP / largest
+            q = _integrate(q, dx, q_lower, q_upper)
+            if largest < _TOLERANCE:
+                break
+        for i in range(16):
+            if w[i] >= _W_COM:
+                worst = max(worst, abs(e[i]))
+        qs[k] = q
+    return qs, worst
+
+
+@njit(cache=True)
+def _integrate(
+    q: np.ndarray, dx: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray
+) -> np.ndarray:
+    """``q`` moved by ``dx`` (base twist in the base frame, then the joints), the joints
+    clamped to their ranges."""
+    out = q.copy()
+    out[:3] += quat_to_rot(q[3:7]) @ dx[:3]
+    angle = np.sqrt(dx[3] ** 2 + dx[4] ** 2 + dx[5] ** 2)
+    axis = dx[3:6] / angle if angle > 0.0 else np.zeros(3)
+    c, s = np.cos(0.5 * angle), np.sin(0.5 * angle)
+    w, u = q[3], q[4:7]
+    out[3] = w * c - s * (u @ axis)
+    out[4:7] = w * s * axis + c * u + s * np.cross(u, axis)
+    out[3:7] /= np.sqrt(np.sum(out[3:7] ** 2))
+    out[7:] = np.minimum(np.maximum(q[7:] + dx[6:], q_lower), q_upper)
+    return out
+
+
+@njit(cache=True)
+def _difference(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """(nv,) the step from ``q0`` to ``q1`` as :func:`_integrate` takes it (the base's
+    translation in ``q1``'s base frame)."""
+    R0, R1 = quat_to_rot(q0[3:7]), quat_to_rot(q1[3:7])
+    out = np.empty(len(q0) - 1)
+    out[:3] = R1.T @ (q1[:3] - q0[:3])
+    out[3:6] = rotation_log(R0.T @ R1)
+    out[6:] = q1[7:] - q0[7:]
+    return out
+
+
+@njit(cache=True)
+def _velocities(qs: np.ndarray, dt: float) -> np.ndarray:
+    """(n, nv) central differences of the configurations ``qs`` sampled every ``dt``
+    (:func:`_difference` of the neighbours); zero at either end."""
+    n = len(qs)
+    v = np.zeros((n, qs.shape[1] - 1))
+    for k in range(1, n - 1):
+        v[k] = _difference(qs[k - 1], qs[k + 1]) / (2.0 * dt)
+    return v
+
+
+@njit(cache=True)
+def _momenta(
+    tree: tuple,
+    gravity: np.ndarray,
+    inertia: np.ndarray,
+    armature: np.ndarray,
+    qs: np.ndarray,
+    vs: np.ndarray,
+) -> np.ndarray:
+    """(n, 3) the angular momentum about the CoM of each sample, world axes, N m s:
+    ``A_G v``'s angular rows (:func:`coex_ctrl.dynamics.centroidal_map`)."""
+    out = np.empty((len(qs), 3))
+    for k in range(len(qs)):
+        A_G = _all_terms(tree, gravity, inertia, armature, qs[k], vs[k], True)[3]
+        out[k] = A_G[3:] @ vs[k]
+    return out
