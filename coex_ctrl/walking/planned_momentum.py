@@ -78,6 +78,7 @@ class PlannedMomentum:
 
     Attributes:
         times: (n,) the sample times, from 0 to the plan's end, s.
+        com: (n, 3) the CoM of the walk planned in the last pass, world, m.
         q: (n, nq) the model's configurations along the planned walk.
         v: (n, nv) its generalized velocities, central differences of ``q`` (zero at
             either end).
@@ -108,8 +109,8 @@ class PlannedMomentum:
         offset: ZmpOffset | None = None
         for _ in range(PASSES):
             com = com_plan(offset)
-            targets = np.array([com(t) for t in self.times])
-            self.q, self.fit_error = _walk(model, q, soles, rotations, swinging, targets)
+            self.com = np.array([com(t) for t in self.times])
+            self.q, self.fit_error = _walk(model, q, soles, rotations, swinging, self.com)
             self.v = _velocities(self.q, SAMPLE_TIME)
             self.L = _momenta(
                 kinematics.tree(model),

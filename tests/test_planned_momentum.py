@@ -1,0 +1,182 @@
+"""The planned walk's angular momentum in the ZMP reference, against MuJoCo's kinematics,
+its subtree angular momentum and its inverse dynamics."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from coex_ctrl import kinematics
+from coex_ctrl.gait import GaitParameters, plan_footsteps
+from coex_ctrl.model import RobotModel
+from coex_ctrl.spatial import quat_to_rot
+from coex_ctrl.walking import WalkingConfig, WalkingController
+from coex_ctrl.walking.phases import swing_path
+from coex_ctrl.walking.planned_momentum import SAMPLE_TIME
+from coex_ctrl.walking.references import GaitReferences
+from coex_ctrl.wearer import coupled_spec, study_wearer
+from sim.world import standing_pose
+
+
+@pytest.fixture(scope="module")
+def walk():
+    """Wearer 8's coupled model standing as the paper scenarios stand (knees at 0.4 rad),
+    a walking controller of the paper's gait on it, and the plan from its soles."""
+    m = coupled_spec(study_wearer(8)).compile()
+    model = RobotModel.from_mujoco(m)
+    q = standing_pose(model, knee=0.4)
+    gait = GaitParameters(step_length=0.193, step_period=0.6, n_steps=6, t_start=1.0)
+    config = WalkingConfig(gait=gait, com_dip=0.02)
+    controller = WalkingController(model, q[7:], config)
+    q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], controller.q_posture))
+    standing = kinematics.compute(model, q_standing, np.zeros(model.nv))
+    plan = controller._plan(standing.pos["l_sole"], standing.pos["r_sole"])
+    return m, model, controller, plan, standing
+
+
+def _qvel(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """MuJoCo's qvel of the controller's ``v`` (the free joint's linear velocity in world
+    axes, not the base frame; its angular velocity in the base frame in both)."""
+    out = v.copy()
+    out[:3] = quat_to_rot(q[3:7]) @ v[:3]
+    return out
+
+
+def _qacc(q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """MuJoCo's qacc of the controller's ``v̇`` at ``(q, v)``: the world-frame linear
+    acceleration ``d(R v_b)/dt = R (v̇_b + ω_b × v_b)``."""
+    out = a.copy()
+    out[:3] = quat_to_rot(q[3:7]) @ (a[:3] + np.cross(v[3:6], v[:3]))
+    return out
+
+
+def _support(plan, t: float, ground: float) -> tuple[str | None, dict[str, np.ndarray]]:
+    """The sole in the air at plan time ``t`` (or None) and each sole's footprint then
+    (the one it left, for the swing sole), world, m."""
+    feet = {"l_sole": None, "r_sole": None}
+    swinging = None
+    for step in plan.steps:
+        sole = "l_sole" if step.side == "left" else "r_sole"
+        if feet[sole] is None:
+            feet[sole] = np.array([*step.start, ground])
+        if t >= step.t_touchdown:
+            feet[sole] = np.array([*step.position, ground])
+        elif t > step.t_liftoff:
+            swinging = (sole, step)
+    return swinging, feet
+
+
+def test_the_walk_keeps_the_soles_on_the_plan_and_the_com_on_the_servos(walk) -> None:
+    """MuJoCo's sole sites and CoM along the planned walk, every third sample: a sole on
+    the ground flat (roll and pitch within 1e-4 rad) on its footprint (x and z within
+    1 mm; with both down, their mean y, the distance between them being left to the
+    motion as the physics level leaves it); the swing sole on its path (within 1 mm), its
+    pitch level (1e-4 rad) and its roll, on a level below the CoM, within 5e-3 rad; the
+    CoM on the servo's plan within 5 mm."""
+    m, _, controller, plan, standing = walk
+    pm = controller.momentum
+    assert pm.fit_error < 5e-3
+    ground = 0.5 * (standing.pos["l_sole"][2] + standing.pos["r_sole"][2])
+    d = mujoco.MjData(m)
+    for k in range(0, len(pm.times), 3):
+        d.qpos[:] = pm.q[k]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        swinging, feet = _support(plan, pm.times[k], ground)
+        for f, footprint in feet.items():
+            R = d.site(f).xmat.reshape(3, 3)
+            roll, pitch = np.arctan2(R[2, 1], R[2, 2]), np.arctan2(-R[2, 0], R[2, 2])
+            assert abs(pitch) < 1e-4
+            if swinging is not None and swinging[0] == f:
+                step = swinging[1]
+                path = swing_path(
+                    controller.config,
+                    np.array([*step.start, ground]),
+                    np.array([*step.position, ground]),
+                    step.t_liftoff,
+                    step.t_touchdown,
+                )
+                assert np.abs(d.site(f).xpos - path(pm.times[k])[0]).max() < 1e-3
+                assert abs(roll) < 5e-3
+            else:
+                assert abs(roll) < 1e-4
+                assert np.abs(d.site(f).xpos[[0, 2]] - footprint[[0, 2]]).max() < 1e-3
+        if swinging is None:
+            mean_y = 0.5 * (d.site("l_sole").xpos[1] + d.site("r_sole").xpos[1])
+            assert abs(mean_y - 0.5 * (feet["l_sole"][1] + feet["r_sole"][1])) < 1e-3
+        assert np.abs(d.subtree_com[0] - pm.com[k]).max() < 5e-3
+
+
+def test_the_momentum_is_mujocos_subtree_angular_momentum(walk) -> None:
+    """``L`` of every fifth sample equals MuJoCo's angular momentum of the whole body
+    about its CoM (``mj_subtreeVel``, world axes) at that configuration and velocity, to
+    1e-9 N m s; and the walk does move it (more than 5 N m s)."""
+    m, _, controller, _, _ = walk
+    pm = controller.momentum
+    assert np.abs(pm.L).max() > 5.0
+    d = mujoco.MjData(m)
+    for k in range(0, len(pm.times), 5):
+        d.qpos[:], d.qvel[:] = pm.q[k], _qvel(pm.q[k], pm.v[k])
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        assert np.allclose(d.subtree_angmom[0], pm.L[k], atol=1e-9)
+
+
+def _ground_zmp(m, d, q, v, a, ground: float) -> np.ndarray:
+    """The ZMP on the ground of the wrench MuJoCo's inverse dynamics needs on the free
+    base for the motion ``(q, v, a)`` (the controller's velocities): the soles' total."""
+    d.qpos[:], d.qvel[:], d.qacc[:] = q, _qvel(q, v), _qacc(q, v, a)
+    mujoco.mj_inverse(m, d)
+    force = d.qfrc_inverse[:3]
+    torque = d.xmat[1].reshape(3, 3) @ d.qfrc_inverse[3:6]
+    origin = d.xpos[1]
+    # The moment about the point (p, ground) vanishes horizontally: solve for p.
+    moment_at_world = torque + np.cross(origin, force)
+    x = (-moment_at_world[1] + ground * force[0]) / force[2]
+    y = (moment_at_world[0] + ground * force[1]) / force[2]
+    return np.array([x, y])
+
+
+def test_the_planned_walk_puts_the_zmp_on_the_reference(walk) -> None:
+    """The point of the shift: the whole body's ZMP of the planned walk (the ground
+    wrench MuJoCo's inverse dynamics needs for it, accelerations by central differences)
+    is on the plan's ZMP reference within 1 cm rms on either axis over the steps, where
+    its cart-table ZMP, the one the servo plans with the shift, is more than 5 cm away
+    along x (measured: 6 mm on both axes, against 7.6 cm)."""
+    m, model, controller, plan, standing = walk
+    pm = controller.momentum
+    refs = GaitReferences(plan, standing, model.gravity, controller.config)
+    d = mujoco.MjData(m)
+    ground = 0.5 * (standing.pos["l_sole"][2] + standing.pos["r_sole"][2])
+    walking = np.flatnonzero(
+        (pm.times > plan.steps[0].t_liftoff) & (pm.times < plan.steps[-1].t_touchdown)
+    )
+    err_body, err_cart = [], []
+    for k in walking:
+        a = (pm.v[k + 1] - pm.v[k - 1]) / (2.0 * SAMPLE_TIME)
+        zmp = _ground_zmp(m, d, pm.q[k], pm.v[k], a, ground)
+        ref = refs.zmp_table[round(pm.times[k] / controller.config.dt)]
+        c = pm.com[k]
+        c_dd = (pm.com[k + 1] - 2 * c + pm.com[k - 1]) / SAMPLE_TIME**2
+        cart = c[:2] - (c[2] - ground) * c_dd[:2] / (-model.gravity[2] + c_dd[2])
+        err_body.append(zmp - ref)
+        err_cart.append(cart - ref)
+    rms_body = np.sqrt(np.mean(np.square(err_body), axis=0))
+    rms_cart = np.sqrt(np.mean(np.square(err_cart), axis=0))
+    assert np.all(rms_body < 0.01)
+    assert rms_cart[0] > 0.05
+
+
+def test_the_offset_is_zero_outside_the_plan_and_a_plan_of_other_steps_is_refused(
+    walk,
+) -> None:
+    _, _, controller, plan, standing = walk
+    pm = controller.momentum
+    outside = np.array([-1.0, plan.duration + 0.5])
+    assert np.all(pm.zmp_offset(plan, outside) == 0.0)
+    other = plan_footsteps(
+        GaitParameters(n_steps=3), standing.pos["l_sole"][:2], standing.pos["r_sole"][:2]
+    )
+    with pytest.raises(ValueError, match="plan has 3 steps"):
+        pm.zmp_offset(other, np.zeros(1))
