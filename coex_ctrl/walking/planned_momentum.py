@@ -238,8 +238,8 @@ def _walk_kernel(
 ) -> tuple:
     """:func:`_walk` compiled: per sample, from the previous samples' motion continued,
     damped Gauss-Newton steps on the weighted rows (soles, CoM, torso pitch: frames 0, 1
-    and 2), no coordinate moved by more than ``_MAX_STEP`` in a step, the joints clamped
-    to their ranges."""
+    and 2) with the joints at their limits held (:func:`_bounded_step`), no coordinate
+    moved by more than ``_MAX_STEP`` in a step, the joints clamped to their ranges."""
     nq, n = len(q_start), len(com)
     nv = nq - 1
     zero = np.zeros(nv)
@@ -269,8 +269,7 @@ def _walk_kernel(
                     e[a], e[b] = 0.5 * (e[a] + e[b]), 0.5 * (e[a] - e[b])
                     mean, half = 0.5 * (J[a] + J[b]), 0.5 * (J[a] - J[b])
                     J[a], J[b] = mean, half
-            A = J * np.expand_dims(w, 1)
-            dx = np.linalg.solve(A.T @ A + _DAMPING * np.eye(nv), A.T @ (e * w))
+            dx = _bounded_step(J * np.expand_dims(w, 1), e * w, q, q_lower, q_upper)
             largest = np.abs(dx).max()
             if largest > _MAX_STEP:
                 dx *= _MAX_STEP / largest
@@ -282,6 +281,33 @@ def _walk_kernel(
                 worst = max(worst, abs(e[i]))
         qs[k] = q
     return qs, worst
+
+
+@njit(cache=True)
+def _bounded_step(
+    A: np.ndarray, b: np.ndarray, q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray
+) -> np.ndarray:
+    """The damped Gauss-Newton step ``A dx = b`` with the joints at a limit that the step
+    would push through held (their columns out, a few rounds of the active set): a leg
+    stretched to its knee's limit then reaches with its other joints, where the plain
+    step, clamped afterwards, threw them to theirs."""
+    nv = A.shape[1]
+    free = np.ones(nv)
+    dx = np.zeros(nv)
+    for _ in range(4):
+        Af = A * np.expand_dims(free, 0)
+        dx = np.linalg.solve(Af.T @ Af + _DAMPING * np.eye(nv), Af.T @ b) * free
+        held = False
+        for j in range(6, nv):
+            qj = q[j + 1]
+            if free[j] > 0.0 and (
+                (qj <= q_lower[j - 6] and dx[j] < 0.0) or (qj >= q_upper[j - 6] and dx[j] > 0.0)
+            ):
+                free[j] = 0.0
+                held = True
+        if not held:
+            break
+    return dx
 
 
 @njit(cache=True)
