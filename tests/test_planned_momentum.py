@@ -13,7 +13,7 @@ from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import quat_to_rot
 from coex_ctrl.walking import WalkingConfig, WalkingController
 from coex_ctrl.walking.phases import swing_path
-from coex_ctrl.walking.planned_momentum import SAMPLE_TIME
+from coex_ctrl.walking.planned_momentum import SAMPLE_TIME, _bounded_step
 from coex_ctrl.walking.references import GaitReferences
 from coex_ctrl.wearer import coupled_spec, study_wearer
 from sim.world import standing_pose
@@ -180,3 +180,26 @@ def test_the_offset_is_zero_outside_the_plan_and_a_plan_of_other_steps_is_refuse
     )
     with pytest.raises(ValueError, match="plan has 3 steps"):
         pm.zmp_offset(other, np.zeros(1))
+
+
+def test_a_joint_at_its_limit_is_held_in_the_step() -> None:
+    """The inverse kinematics' step with a joint at its lower limit that the plain
+    least-squares step would push below it: that joint does not move, and the others take
+    the least-squares step of the rows without it (a brute-force solve of the reduced
+    problem); a joint inside its range is not held."""
+    rng = np.random.default_rng(4)
+    nv = 14
+    A, b = rng.normal(size=(16, nv)), rng.normal(size=16)
+    q = np.r_[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, np.zeros(nv - 6)]
+    lower, upper = np.full(nv - 6, -1.0), np.full(nv - 6, 1.0)
+    plain = np.linalg.lstsq(A, b, rcond=None)[0]
+    j = 6 + int(np.argmin(plain[6:]))  # the joint the plain step moves down the most
+    assert plain[j] < 0.0
+    q[j + 1] = lower[j - 6]
+    step = _bounded_step(A, b, q, lower, upper)
+    assert step[j] == 0.0
+    keep = [i for i in range(nv) if i != j]
+    reduced = np.linalg.lstsq(A[:, keep], b, rcond=None)[0]
+    assert np.allclose(step[keep], reduced, atol=1e-6)
+    q[j + 1] = 0.0
+    assert np.allclose(_bounded_step(A, b, q, lower, upper), plain, atol=1e-6)
