@@ -45,6 +45,7 @@ def test_measure_splits_the_compiled_time_by_tick() -> None:
     least), and no more than the timers counted in all."""
     bench = _bench("controller")
     scenario = bench.load_scenario(bench.ROOT / "scenarios" / "walk.toml")
+    bench.measure(scenario, 0.002)  # untimed first: a kernel compiled inside sees the timers
     with bench.timed_compiled_calls() as spent:
         rows, states = bench.measure(scenario, 0.02, spent)
     assert len(rows["kernels"]) == len(rows["daqp"]) == len(rows["tick"]) == len(states) == 20
