@@ -203,3 +203,26 @@ def test_a_joint_at_its_limit_is_held_in_the_step() -> None:
     assert np.allclose(step[keep], reduced, atol=1e-6)
     q[j + 1] = 0.0
     assert np.allclose(_bounded_step(A, b, q, lower, upper), plain, atol=1e-6)
+
+
+@pytest.mark.parametrize("knee", [0.3, 0.55], ids=["risen", "sagged"])
+def test_the_walk_starts_at_the_height_it_was_planned_at(walk, knee: float) -> None:
+    """A stance that rose or sagged before the walk (knees at ``knee`` instead of the
+    posture's 0.4 rad, the CoM 5 mm or more off the posture's height): the references
+    start at the measured CoM horizontally and at the posture's CoM height above the
+    soles, which is the height the planned momentum walked at."""
+    _, model, _, _, standing = walk
+    gait = GaitParameters(step_length=0.193, step_period=0.6, n_steps=6, t_start=1.0)
+    controller = WalkingController(model, standing_pose(model, 0.4)[7:], WalkingConfig(gait=gait))
+    q = standing_pose(model, knee)
+    kin = kinematics.compute(model, q, np.zeros(model.nv), ["l_sole", "r_sole"])
+    controller._start(kin)
+    refs = controller.references
+    ground = 0.5 * (standing.pos["l_sole"][2] + standing.pos["r_sole"][2])
+    planned = standing.com[2] - ground
+    assert abs((kin.com[2] - refs.ground) - planned) > 5e-3
+    assert refs.com_height - refs.ground == pytest.approx(planned, abs=1e-12)
+    com, _, _ = refs.com(0.0)
+    assert com[2] == pytest.approx(refs.com_height, abs=1e-12)
+    np.testing.assert_allclose(com[:2], kin.com[:2], atol=1e-12)
+    assert controller.momentum.com[0, 2] - ground == pytest.approx(planned, abs=1e-9)

@@ -128,9 +128,9 @@ class WalkingController:
     """Walks a footstep plan on the task-priority stack.
 
     The plan, the references and the tasks are made at the first tick, from the measured
-    soles and CoM; the planned walk's angular momentum
-    (:class:`coex_ctrl.walking.planned_momentum.PlannedMomentum`, for the preview servo's
-    reference) at construction, from the model standing in ``q_posture``.
+    soles and CoM, the CoM's height that of ``q_posture``; the planned walk's angular
+    momentum (:class:`coex_ctrl.walking.planned_momentum.PlannedMomentum`, for the preview
+    servo's reference) at construction, from the model standing in ``q_posture``.
 
     Args:
         model: the controller's model (of the exo and the wearer it assumes).
@@ -175,6 +175,9 @@ class WalkingController:
         q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], self.q_posture))
         standing = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
         plan = self._plan(standing.pos["l_sole"], standing.pos["r_sole"])
+        self.stance_height = float(
+            standing.com[2] - 0.5 * (standing.pos["l_sole"][2] + standing.pos["r_sole"][2])
+        )
         self.momentum = PlannedMomentum(
             model,
             q_standing,
@@ -199,7 +202,7 @@ class WalkingController:
         left, right = kin.pos["l_sole"], kin.pos["r_sole"]
         plan = self._plan(left, right)
         self.references = GaitReferences(
-            plan, kin, self.model.gravity, cfg, self.momentum.zmp_offset
+            plan, kin, self.model.gravity, cfg, self.momentum.zmp_offset, self.stance_height
         )
         self.phases = PhaseMachine(plan, self.contacts, self.references.ground, cfg)
         R = kin.rot["l_sole"]

@@ -48,7 +48,8 @@ class ReferenceConfig(Protocol):
 
 
 class GaitReferences:
-    """The ZMP and CoM references of a walk, started from the measured stance.
+    """The ZMP and CoM references of a walk, started from the measured stance's soles
+    and CoM.
 
     Args:
         plan: the footstep plan, from the initial soles.
@@ -58,6 +59,12 @@ class GaitReferences:
         momentum_offset: ``(plan, times) -> (len(times), 2)``, the planned momentum's ZMP shift
             (m) the servo's cart-table ZMP adds to the reference, or None for none
             (:meth:`coex_ctrl.walking.planned_momentum.PlannedMomentum.zmp_offset`).
+        height: the CoM's height above the floor the walk is planned at, m, or None for
+            the measured CoM's. The walk starts from the measured CoM horizontally and at
+            this height, so that a stance that sagged or rose before the walk (a model
+            whose weight was wrong until it was identified) does not change the legs'
+            bend the plan and its momentum were made for
+            (docs/experiments/034-planned-height.md).
 
     Attributes:
         zmp_table: (N, 2) ZMP reference sampled every tick from plan time 0 to the preview
@@ -76,6 +83,7 @@ class GaitReferences:
         gravity: np.ndarray,
         config: ReferenceConfig,
         momentum_offset: Callable[[FootstepPlan, np.ndarray], np.ndarray] | None = None,
+        height: float | None = None,
     ) -> None:
         self.config = cfg = config
         self.momentum_offset = momentum_offset
@@ -83,7 +91,7 @@ class GaitReferences:
         self.y_mid = 0.5 * (left[1] + right[1])
         self.half_width = 0.5 * float(np.linalg.norm((left - right)[:2]))
         self.ground = 0.5 * (left[2] + right[2])
-        self.com_height = float(kin.com[2])
+        self.com_height = float(kin.com[2]) if height is None else self.ground + height
         self.omega = float(np.sqrt(-gravity[2] / (self.com_height - self.ground)))
         self.preview = PreviewController(
             self.com_height - self.ground, cfg.dt, preview_time=cfg.preview_time
