@@ -19,7 +19,7 @@ JOINTS = [
     "l_hip_aa", "l_hip_fe", "l_knee", "l_ankle",
     "r_hip_aa", "r_hip_fe", "r_knee", "r_ankle",
 ]  # fmt: skip
-TORQUE_LIMIT = {"hip_aa": 200.0, "hip_fe": 200.0, "knee": 250.0, "ankle": 200.0}
+TORQUE_LIMIT = {"hip_aa": 200.0, "hip_fe": 300.0, "knee": 250.0, "ankle": 200.0}
 RANGE = {
     "hip_aa": (-0.35, 0.35),
     "hip_fe": (-1.75, 0.52),

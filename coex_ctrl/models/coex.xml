@@ -143,11 +143,11 @@
 
   <actuator>
     <motor class="coex" name="l_hip_aa" joint="l_hip_aa" ctrlrange="-200 200"/>
-    <motor class="coex" name="l_hip_fe" joint="l_hip_fe" ctrlrange="-200 200"/>
+    <motor class="coex" name="l_hip_fe" joint="l_hip_fe" ctrlrange="-300 300"/>
     <motor class="coex" name="l_knee" joint="l_knee" ctrlrange="-250 250"/>
     <motor class="coex" name="l_ankle" joint="l_ankle" ctrlrange="-200 200"/>
     <motor class="coex" name="r_hip_aa" joint="r_hip_aa" ctrlrange="-200 200"/>
-    <motor class="coex" name="r_hip_fe" joint="r_hip_fe" ctrlrange="-200 200"/>
+    <motor class="coex" name="r_hip_fe" joint="r_hip_fe" ctrlrange="-300 300"/>
     <motor class="coex" name="r_knee" joint="r_knee" ctrlrange="-250 250"/>
     <motor class="coex" name="r_ankle" joint="r_ankle" ctrlrange="-200 200"/>
   </actuator>

@@ -64,7 +64,7 @@ class GaitReferences:
             this height, so that a stance that sagged or rose before the walk (a model
             whose weight was wrong until it was identified) does not change the legs'
             bend the plan and its momentum were made for
-            (docs/experiments/034-planned-height.md).
+            (docs/experiments/034-planned-height-and-hip-torque.md).
 
     Attributes:
         zmp_table: (N, 2) ZMP reference sampled every tick from plan time 0 to the preview
