@@ -3,20 +3,29 @@ its subtree angular momentum and its inverse dynamics."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
 
 from coex_ctrl import kinematics
 from coex_ctrl.gait import GaitParameters, plan_footsteps
+from coex_ctrl.identification import wearer_model
 from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import quat_to_rot
 from coex_ctrl.walking import WalkingConfig, WalkingController
+from coex_ctrl.walking.controller import REACH_TOLERANCE, SHORTENING
 from coex_ctrl.walking.phases import swing_path
 from coex_ctrl.walking.planned_momentum import SAMPLE_TIME, _bounded_step
 from coex_ctrl.walking.references import GaitReferences
-from coex_ctrl.wearer import coupled_spec, study_wearer
+from coex_ctrl.wearer import coupled_spec, custom_wearer, nominal_wearer, study_wearer
+from sim.experiment import build_controller, gait_parameters
+from sim.scenario import load_scenario
 from sim.world import standing_pose
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 @pytest.fixture(scope="module")
@@ -226,3 +235,28 @@ def test_the_walk_starts_at_the_height_it_was_planned_at(walk, knee: float) -> N
     assert com[2] == pytest.approx(refs.com_height, abs=1e-12)
     np.testing.assert_allclose(com[:2], kin.com[:2], atol=1e-12)
     assert controller.momentum.com[0, 2] - ground == pytest.approx(planned, abs=1e-9)
+
+
+def test_steps_the_legs_cannot_take_are_shortened() -> None:
+    """A light wearer with the upper body 3 cm back on the paper's free walk: on its
+    0.193 m steps the planned walk leaves a sole or the CoM centimetres off its path (the
+    trailing ankle and knee at their limits); the controller shortens the steps until it
+    is within ``REACH_TOLERANCE``, the longest of its tries that is, and its footsteps are
+    the shortened ones. A study wearer keeps the configured steps."""
+    scenario = load_scenario(SCENARIOS / "paper_free.toml")
+    gait = gait_parameters(scenario)
+    nominal = nominal_wearer()
+    light = custom_wearer(0.8 * nominal.mass, nominal.height)
+    controller = build_controller(scenario, wearer_model(light, nominal.height, (-0.03, 0, 0)))
+    step = controller.gait.step_length
+    assert step < gait.step_length
+    assert controller.momentum.fit_error <= REACH_TOLERANCE
+    zeros = np.zeros(controller.model.nv)
+    longer = replace(scenario.gait, step_length=step / SHORTENING)
+    retried = build_controller(scenario.replace(gait=longer), controller.model)
+    assert retried.gait.step_length < longer.step_length
+    kin = kinematics.compute(controller.model, standing_pose(controller.model, 0.4), zeros)
+    plan = controller._plan(kin.pos["l_sole"], kin.pos["r_sole"])
+    np.testing.assert_allclose(plan.steps[2].position[0] - plan.steps[1].position[0], step)
+    study = build_controller(scenario, wearer_model(study_wearer(8), study_wearer(8).height))
+    assert study.gait == gait

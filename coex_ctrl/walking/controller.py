@@ -37,6 +37,11 @@ from .stack import Support, WalkingTasks, walking_levels
 __all__ = ["WalkingConfig", "WalkingController"]
 
 
+REACH_TOLERANCE = 0.01  # m: the planned walk's largest sole or CoM error the legs may leave
+SHORTENING = 0.95  # each try's step length over the last one's, where they leave more
+MAX_SHORTENINGS = 6
+
+
 @dataclass(frozen=True)
 class WalkingConfig:
     """Gait, gains and options of the walking controller.
@@ -130,7 +135,11 @@ class WalkingController:
     The plan, the references and the tasks are made at the first tick, from the measured
     soles and CoM, the CoM's height that of ``q_posture``; the planned walk's angular
     momentum (:class:`coex_ctrl.walking.planned_momentum.PlannedMomentum`, for the preview
-    servo's reference) at construction, from the model standing in ``q_posture``.
+    servo's reference) at construction, from the model standing in ``q_posture``. Where
+    the model's legs cannot walk that plan (its soles or CoM left more than
+    ``REACH_TOLERANCE`` from their paths: a knee or an ankle at its limit), the steps are
+    shortened by ``SHORTENING`` until they can, at most ``MAX_SHORTENINGS`` times
+    (docs/experiments/034-planned-height-and-hip-torque.md).
 
     Args:
         model: the controller's model (of the exo and the wearer it assumes).
@@ -139,6 +148,13 @@ class WalkingController:
 
     Raises:
         ValueError: a back-end that cannot solve the damped torso level.
+
+    Attributes:
+        gait: the footstep parameters walked: ``config.gait``, its step length shortened
+            where the legs could not reach.
+        stance_height: the CoM's height above the soles the walk is planned at (the
+            posture's), m.
+        momentum: the planned walk's momentum.
     """
 
     def __init__(
@@ -174,17 +190,24 @@ class WalkingController:
         self.fallback = SafeFallback(model, q_posture)
         q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], self.q_posture))
         standing = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
-        plan = self._plan(standing.pos["l_sole"], standing.pos["r_sole"])
         self.stance_height = float(
             standing.com[2] - 0.5 * (standing.pos["l_sole"][2] + standing.pos["r_sole"][2])
         )
-        self.momentum = PlannedMomentum(
-            model,
-            q_standing,
-            plan,
-            functools.partial(swing_path, cfg),
-            lambda offset: GaitReferences(plan, standing, model.gravity, cfg, offset).com_plan(),
-        )
+        self.gait = cfg.gait
+        for _ in range(MAX_SHORTENINGS + 1):
+            plan = self._plan(standing.pos["l_sole"], standing.pos["r_sole"])
+            self.momentum = PlannedMomentum(
+                model,
+                q_standing,
+                plan,
+                functools.partial(swing_path, cfg),
+                lambda offset, plan=plan: GaitReferences(
+                    plan, standing, model.gravity, cfg, offset
+                ).com_plan(),
+            )
+            if self.momentum.fit_error <= REACH_TOLERANCE:
+                break
+            self.gait = replace(self.gait, step_length=self.gait.step_length * SHORTENING)
         self.phases: PhaseMachine | None = None
         self.references: GaitReferences | None = None
         self.tasks: WalkingTasks | None = None
@@ -215,7 +238,7 @@ class WalkingController:
         """The footstep plan from the soles ``left`` and ``right`` (world, m), its step
         width their distance."""
         width = float(np.linalg.norm((left - right)[:2]))
-        return plan_footsteps(replace(self.config.gait, step_width=width), left[:2], right[:2])
+        return plan_footsteps(replace(self.gait, step_width=width), left[:2], right[:2])
 
     def _adjust_footsteps(self, state: State, kin: kinematics.Kinematics) -> None:
         """Move the next footprint, and those after it, by the sagittal DCM error of the
