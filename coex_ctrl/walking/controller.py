@@ -339,6 +339,7 @@ class WalkingController:
             "phase": PHASES[phases.phase()],
             "plan_delay": phases.delay,
             "steps_done": phases.step_index,
+            "step_length": self.gait.step_length,
             "landing_error": phases.landing_error,
             "plan_offset": references.plan_offset,
             "solve_time": result.timings["solve"],
