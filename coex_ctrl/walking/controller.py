@@ -252,7 +252,7 @@ class WalkingController:
         phases = self.phases
         swinging = phases.swinging_sole()
         released = {
-            f: c.weight != 0.0
+            f: c.weight != 0.0 or phases.lifting(f)
             for f, c in self.contacts.items()
             if c.target == 0.0 and f != swinging
         }

@@ -83,6 +83,7 @@ class PhaseMachine:
 
     Attributes:
         delay: how far plan time lags the clock, s.
+        tau: the plan time of the last :meth:`update`, s.
         step_index: the next step to take (or the one swinging).
         swinging: the side in the air, or None.
         swing_path: the swing's path, a function of plan time, or None.
@@ -102,6 +103,7 @@ class PhaseMachine:
         self.ground = ground
         self.config = config
         self.delay = 0.0
+        self.tau = -np.inf
         self.step_index = 0
         self.swinging: str | None = None
         self.swing_path: Callable | None = None
@@ -156,23 +158,25 @@ class PhaseMachine:
                 self.swinging = None
                 self.swing_path = None
                 self.step_index += 1
-        self._follow_sensors(state, tau)
+        self.tau = tau
+        self._follow_sensors(state)
         for c in self.contacts.values():
             c.advance(cfg.dt)
         return tau
 
-    def _follow_sensors(self, state: State, tau: float) -> None:
+    def lifting(self, sole: str) -> bool:
+        """The sole is being released for its planned liftoff and not yet swinging (its
+        ramp may already have reached zero a tick before the swing starts)."""
+        if self.swinging is not None or self.step_index >= len(self.plan.steps):
+            return False
+        step = self.plan.steps[self.step_index]
+        return SOLE[step.side] == sole and self.tau >= step.t_liftoff - self.config.ramp_time
+
+    def _follow_sensors(self, state: State) -> None:
         """Release a planned stance sole its sensor sees off the ground, and take it back
         once it touches again; each change needs ``sensor_ticks`` consecutive readings."""
-        plan = self.plan
-        upcoming = plan.steps[self.step_index] if self.step_index < len(plan.steps) else None
         for side, sole in SOLE.items():
-            planned_release = (
-                upcoming is not None
-                and upcoming.side == side
-                and tau >= upcoming.t_liftoff - self.config.ramp_time
-            )
-            if side == self.swinging or planned_release:
+            if side == self.swinging or self.lifting(sole):
                 self.disagree[sole] = 0
                 continue
             contact = self.contacts[sole]

@@ -110,8 +110,9 @@ class Support:
 
     Attributes:
         swinging: the frame of the sole in the air, or None.
-        released: sole frame -> whether it still carries load, for each sole out of the
-            physics level that is not swinging (being released, or lost by its sensor).
+        released: sole frame -> whether it is held where it is (it still carries load,
+            or awaits its planned liftoff) rather than brought down (lost by its sensor),
+            for each sole out of the physics level that is not swinging.
         swing: the swing sole's (position, velocity, acceleration) reference, world,
             m, m/s, m/s², or None.
     """
@@ -140,13 +141,13 @@ def walking_levels(
     levels: list[TaskLevel] = []
     feet = []
     rolls = [tasks.sole_roll[support.swinging]] if support.swinging else []
-    for f, loaded in support.released.items():
+    for f, held in support.released.items():
         task = tasks.release[f]
-        if not loaded:  # lost by its sensor: brought straight down, level
+        if not held:  # lost by its sensor: brought straight down, level
             task.velocity = np.array([0.0, 0.0, -descent_speed, 0.0, 0.0, 0.0])
             task.axes = SWING_AXES
             rolls.append(tasks.sole_roll[f])
-        else:  # still loaded: its motion damped out, on the rows a held sole keeps
+        else:  # its motion damped out, on the rows a held sole keeps
             task.velocity = np.zeros(6)
             task.axes = RELEASE_AXES
         feet.append(task)
