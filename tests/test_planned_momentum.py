@@ -3,6 +3,7 @@ its subtree angular momentum and its inverse dynamics."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,7 +19,13 @@ from coex_ctrl.spatial import quat_to_rot
 from coex_ctrl.walking import WalkingConfig, WalkingController
 from coex_ctrl.walking.controller import REACH_TOLERANCE, SHORTENING
 from coex_ctrl.walking.phases import swing_path
-from coex_ctrl.walking.planned_momentum import SAMPLE_TIME, _bounded_step
+from coex_ctrl.walking.planned_momentum import (
+    SAMPLE_TIME,
+    _bounded_step,
+    _difference,
+    _sole_targets,
+    _walk,
+)
 from coex_ctrl.walking.references import GaitReferences
 from coex_ctrl.wearer import coupled_spec, custom_wearer, nominal_wearer, study_wearer
 from sim.experiment import build_controller, gait_parameters
@@ -149,10 +156,9 @@ def _ground_zmp(m, d, q, v, a, ground: float) -> np.ndarray:
 
 def test_the_planned_walk_puts_the_zmp_on_the_reference(walk) -> None:
     """The point of the shift: the whole body's ZMP of the planned walk (the ground
-    wrench MuJoCo's inverse dynamics needs for it, accelerations by central differences)
-    is on the plan's ZMP reference within 1 cm rms on either axis over the steps, where
-    its cart-table ZMP, the one the servo plans with the shift, is more than 5 cm away
-    along x (measured: 6 mm on both axes, against 7.6 cm)."""
+    wrench MuJoCo's inverse dynamics needs for its motion ``(q, v, v̇)``) is on the plan's
+    ZMP reference within 1 cm rms on either axis over the steps, where its cart-table
+    ZMP, the one the servo plans with the shift, is more than 5 cm away along x."""
     m, model, controller, plan, standing = walk
     pm = controller.momentum
     refs = GaitReferences(plan, standing, model.gravity, controller.config)
@@ -163,8 +169,7 @@ def test_the_planned_walk_puts_the_zmp_on_the_reference(walk) -> None:
     )
     err_body, err_cart = [], []
     for k in walking:
-        a = (pm.v[k + 1] - pm.v[k - 1]) / (2.0 * SAMPLE_TIME)
-        zmp = _ground_zmp(m, d, pm.q[k], pm.v[k], a, ground)
+        zmp = _ground_zmp(m, d, pm.q[k], pm.v[k], pm.a[k], ground)
         ref = refs.zmp_table[round(pm.times[k] / controller.config.dt)]
         c = pm.com[k]
         c_dd = (pm.com[k + 1] - 2 * c + pm.com[k - 1]) / SAMPLE_TIME**2
@@ -175,6 +180,39 @@ def test_the_planned_walk_puts_the_zmp_on_the_reference(walk) -> None:
     rms_cart = np.sqrt(np.mean(np.square(err_cart), axis=0))
     assert np.all(rms_body < 0.01)
     assert rms_cart[0] > 0.05
+
+
+@pytest.mark.parametrize("when", ["double support", "after liftoff", "mid-swing"])
+def test_the_rates_are_the_derivatives_of_the_walk(walk, when: str) -> None:
+    """``v``, ``v̇`` and ``L̇`` at a sample are the derivatives of the walk the inverse
+    kinematics makes: central differences over ±1 ms of the same walk made at three
+    times (from the sample's configuration) of ``q`` (to 1e-3 of the largest speed), of
+    ``v`` (to 1e-2 of the largest acceleration) and of ``L`` (to 1e-2 of the largest
+    rate, and within 1 N m)."""
+    _, model, controller, plan, standing = walk
+    pm = controller.momentum
+    step = plan.steps[1]
+    t = {
+        "double support": step.t_liftoff - 0.05,
+        "after liftoff": step.t_liftoff + 0.02,
+        "mid-swing": 0.5 * (step.t_liftoff + step.t_touchdown),
+    }[when]
+    k = int(np.argmin(np.abs(pm.times - t)))
+    h = 1e-3
+    times = pm.times[k] + np.array([-h, 0.0, h])
+    soles, swinging = _sole_targets(
+        plan, standing, functools.partial(swing_path, controller.config), times
+    )
+    refs = GaitReferences(plan, standing, model.gravity, controller.config, pm.zmp_offset)
+    com = np.array([np.stack(refs.com_plan()(tk)) for tk in times])
+    rotations = {f: standing.rot[f] for f in soles}
+    q, v, a, L, rate, _ = _walk(model, pm.q[k], soles, rotations, swinging, com)
+    dq = _difference(q[0], q[2]) / (2 * h)
+    assert np.abs(v[1] - dq).max() < 1e-3 * np.abs(v[1]).max()
+    dv = (v[2] - v[0]) / (2 * h)
+    assert np.abs(a[1] - dv).max() < 1e-2 * np.abs(a[1]).max()
+    dL = (L[2] - L[0]) / (2 * h)
+    assert np.abs(rate[1] - dL).max() < max(1e-2 * np.abs(rate[1]).max(), 1.0)
 
 
 def test_the_offset_is_zero_outside_the_plan_and_a_plan_of_other_steps_is_refused(

@@ -15,9 +15,12 @@ stance hip move the ZMP by ``(L̇_y, -L̇_x) / (M g)``, about as far as the sole
 that puts the real one on the reference, ``p_ref + (L̇_y, -L̇_x) / (M g)``, with ``L̇``
 the planned walk's: the model walked through the plan, every ``SAMPLE_TIME``, by inverse
 kinematics on Table I's Jacobians (the soles on their footprints and swing paths, the CoM
-on the servo's plan and the height path, the torso upright), ``L = A_G v`` from the
-centroidal map and ``L̇`` by central differences. The servo's CoM depends on the shift it
-is given, so the two are iterated, ``PASSES`` times from the plain reference. A
+on the servo's plan and the height path, the torso upright). At each sample the same
+weighted rows give the velocity ``v`` from the targets' velocities and the acceleration
+``v̇`` from their accelerations less ``J̇ v``, and ``L̇ = A_G v̇ + Ȧ_G v`` from the
+centroidal map (differences of the samples spread the swing's onset over 20 ms either
+side of the liftoff, docs/experiments/035-liftoff-onset.md). The servo's CoM depends on
+the shift it is given, so the two are iterated, ``PASSES`` times from the plain reference. A
 prediction that moves the pelvis with the servo's CoM, rolls it over the stance hip and
 bends the stance leg as the walk does, where a swing leg alone under a pelvis carried at
 the standing height did not (docs/experiments/033-planned-momentum.md).
@@ -58,7 +61,7 @@ _ITERATIONS = 20
 _TOLERANCE = 1e-6  # rad (or m): a step this small ends the iterations
 SwingPath = Callable[[np.ndarray, np.ndarray, float, float], Callable[[float], SwingSample]]
 ZmpOffset = Callable[[FootstepPlan, np.ndarray], np.ndarray]
-ComPlan = Callable[[ZmpOffset | None], Callable[[float], np.ndarray]]
+ComPlan = Callable[[ZmpOffset | None], Callable[[float], SwingSample]]
 
 
 class PlannedMomentum:
@@ -71,8 +74,9 @@ class PlannedMomentum:
         swing_path: ``(p0, p1, t0, t1) -> path``, the swing path the phase machine makes
             for a sole from ``p0`` to ``p1`` (world, m; plan times, s;
             :func:`coex_ctrl.walking.phases.swing_path`).
-        com_plan: ``offset -> com``: the CoM reference (a function of plan time, (3,)
-            world, m) of the walk the references plan on ``plan`` from the CoM of ``q``
+        com_plan: ``offset -> com``: the CoM reference (a function of plan time: the
+            (3,) world CoM, its velocity and acceleration, m, m/s, m/s²) of the walk the
+            references plan on ``plan`` from the CoM of ``q``
             when the servo's ZMP is shifted by ``offset`` (None: not shifted;
             :meth:`coex_ctrl.walking.references.GaitReferences.com_plan`).
 
@@ -80,10 +84,10 @@ class PlannedMomentum:
         times: (n,) the sample times, from 0 to the plan's end, s.
         com: (n, 3) the CoM of the walk planned in the last pass, world, m.
         q: (n, nq) the model's configurations along the planned walk.
-        v: (n, nv) its generalized velocities, central differences of ``q`` (zero at
-            either end).
+        v: (n, nv) its generalized velocities (base part in the base frame).
+        a: (n, nv) its generalized accelerations ``v̇``.
         L: (n, 3) its angular momentum about the CoM, world axes, N m s.
-        rate: (n, 3) the rate of ``L``, N m.
+        rate: (n, 3) the rate of ``L``, N m (zero at either end).
         fit_error: the largest distance of a sole from its pose and of the CoM from the
             plan over the samples (m, and rad): non-zero where the model's legs cannot
             reach them (a knee at its limit), the momentum then that of the legs
@@ -109,18 +113,10 @@ class PlannedMomentum:
         offset: ZmpOffset | None = None
         for _ in range(PASSES):
             com = com_plan(offset)
-            self.com = np.array([com(t) for t in self.times])
-            self.q, self.fit_error = _walk(model, q, soles, rotations, swinging, self.com)
-            self.v = _velocities(self.q, SAMPLE_TIME)
-            self.L = _momenta(
-                kinematics.tree(model),
-                model.gravity,
-                model.inertia,
-                model.armature,
-                self.q,
-                self.v,
-            )
-            self.rate = np.gradient(self.L, SAMPLE_TIME, axis=0)
+            com_path = np.array([np.stack(com(t)) for t in self.times])
+            self.com = com_path[:, 0]
+            walk = _walk(model, q, soles, rotations, swinging, com_path)
+            self.q, self.v, self.a, self.L, self.rate, self.fit_error = walk
             self.rate[[0, -1]] = 0.0
             offset = self.zmp_offset
 
@@ -148,11 +144,14 @@ def _sole_targets(
     swing_path: SwingPath,
     times: np.ndarray,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Sole frame -> (n, 3) its planned position at ``times``: on its footprint, or on
-    its swing path between liftoff and touchdown; and (n,) the index in ``_SOLES`` of the
-    sole in the air, or -1."""
+    """Sole frame -> (n, 3, 3) its planned position, velocity and acceleration at
+    ``times`` (m, m/s, m/s²): at rest on its footprint, or on its swing path between
+    liftoff and touchdown; and (n,) the index in ``_SOLES`` of the sole in the air, or
+    -1."""
     ground = 0.5 * (start.pos["l_sole"][2] + start.pos["r_sole"][2])
-    out = {f: np.repeat(start.pos[f][None], len(times), axis=0) for f in _SOLES}
+    out = {f: np.zeros((len(times), 3, 3)) for f in _SOLES}
+    for f in _SOLES:
+        out[f][:, 0] = start.pos[f]
     swinging = np.full(len(times), -1)
     for step in plan.steps:
         sole = _SIDE[step.side]
@@ -160,8 +159,8 @@ def _sole_targets(
         p1 = np.array([*step.position, ground])
         path = swing_path(p0, p1, step.t_liftoff, step.t_touchdown)
         in_air = (times > step.t_liftoff) & (times < step.t_touchdown)
-        out[sole][in_air] = [path(t)[0] for t in times[in_air]]
-        out[sole][times >= step.t_touchdown] = p1
+        out[sole][in_air] = [np.stack(path(t)) for t in times[in_air]] or np.zeros((0, 3, 3))
+        out[sole][times >= step.t_touchdown] = [p1, np.zeros(3), np.zeros(3)]
         swinging[in_air] = _SOLES.index(sole)
     return out, swinging
 
@@ -173,14 +172,17 @@ def _walk(
     rotations: dict[str, np.ndarray],
     swinging: np.ndarray,
     com: np.ndarray,
-) -> tuple[np.ndarray, float]:
-    """The configurations with the soles on ``soles`` (rotated as ``rotations``), the CoM
-    on ``com`` and the torso's pitch upright, sample by sample from ``q_start``
-    (:func:`_walk_kernel`); and the largest sole or CoM error left on the rows the stack
-    holds.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The walk with the soles on ``soles`` (rotated as ``rotations``), the CoM on
+    ``com`` and the torso's pitch upright, sample by sample from ``q_start``
+    (:func:`_walk_kernel`): its configurations, velocities, accelerations, angular
+    momentum about the CoM and its rate; and the largest sole or CoM error left on the
+    rows the stack holds.
 
     Args:
+        soles: sole frame -> (n, 3, 3) its position, velocity and acceleration.
         swinging: (n,) per sample the index in ``_SOLES`` of the sole in the air, or -1.
+        com: (n, 3, 3) the CoM, its velocity and acceleration.
     """
     link, rotation, position = model.frame_arrays((*_SOLES, "torso"))
     weights = np.array([_weights(side) for side in (-1, 0, 1)])
@@ -191,6 +193,9 @@ def _walk(
         position,
         model.mass,
         model.com,
+        model.gravity,
+        model.inertia,
+        model.armature,
         model.q_lower,
         model.q_upper,
         q_start,
@@ -227,6 +232,9 @@ def _walk_kernel(
     position: np.ndarray,
     mass: np.ndarray,
     com_local: np.ndarray,
+    gravity: np.ndarray,
+    inertia: np.ndarray,
+    armature: np.ndarray,
     q_lower: np.ndarray,
     q_upper: np.ndarray,
     q_start: np.ndarray,
@@ -239,12 +247,16 @@ def _walk_kernel(
     """:func:`_walk` compiled: per sample, from the previous samples' motion continued,
     damped Gauss-Newton steps on the weighted rows (soles, CoM, torso pitch: frames 0, 1
     and 2) with the joints at their limits held (:func:`_bounded_step`), no coordinate
-    moved by more than ``_MAX_STEP`` in a step, the joints clamped to their ranges."""
+    moved by more than ``_MAX_STEP`` in a step, the joints clamped to their ranges; then
+    on the same rows ``J v = ẋ`` and ``J v̇ = ẍ - J̇ v`` for the targets' rates (the sole
+    rotations and the torso's pitch held still), and ``L = A_G v``,
+    ``L̇ = A_G v̇ + Ȧ_G v`` (angular rows)."""
     nq, n = len(q_start), len(com)
     nv = nq - 1
     zero = np.zeros(nv)
     q = q_start.copy()
-    qs = np.empty((n, nq))
+    qs, vs, accs = np.empty((n, nq)), np.empty((n, nv)), np.empty((n, nv))
+    L, rate = np.empty((n, 3)), np.empty((n, 3))
     worst = 0.0
     e = np.empty(16)
     J = np.empty((16, nv))
@@ -257,18 +269,11 @@ def _walk_kernel(
                 tree, q, zero, link, rotation, position, mass, com_local
             )
             for i in range(2):
-                e[6 * i : 6 * i + 3] = soles[i, k] - pos[i]
+                e[6 * i : 6 * i + 3] = soles[i, k, 0] - pos[i]
                 e[6 * i + 3 : 6 * i + 6] = rotation_log(rotations[i] @ rot[i].T)
-                J[6 * i : 6 * i + 6] = Jf[i]
-            e[12:15] = com[k] - c
-            J[12:15] = J_com
+            e[12:15] = com[k, 0] - c
             e[15] = rotation_log(rot[2].T)[1]
-            J[15] = Jf[2, 4]
-            if swinging[k] < 0:  # both down: the mean and the difference of y, of yaw
-                for a, b in ((1, 7), (5, 11)):
-                    e[a], e[b] = 0.5 * (e[a] + e[b]), 0.5 * (e[a] - e[b])
-                    mean, half = 0.5 * (J[a] + J[b]), 0.5 * (J[a] - J[b])
-                    J[a], J[b] = mean, half
+            _rows(J, Jf, J_com, e, swinging[k])
             dx = _bounded_step(J * np.expand_dims(w, 1), e * w, q, q_lower, q_upper)
             largest = np.abs(dx).max()
             if largest > _MAX_STEP:
@@ -280,7 +285,49 @@ def _walk_kernel(
             if w[i] >= _W_COM:
                 worst = max(worst, abs(e[i]))
         qs[k] = q
-    return qs, worst
+        # The rates: the targets' velocities, then their accelerations less J̇ v.
+        _, _, Jf, _, _, J_com, _ = _kinematics(
+            tree, q, zero, link, rotation, position, mass, com_local
+        )
+        xd = np.zeros(16)
+        for i in range(2):
+            xd[6 * i : 6 * i + 3] = soles[i, k, 1]
+        xd[12:15] = com[k, 1]
+        _rows(J, Jf, J_com, xd, swinging[k])
+        v = _bounded_step(J * np.expand_dims(w, 1), xd * w, q, q_lower, q_upper)
+        _, _, _, Jdot_v, _, _, Jdot_v_com = _kinematics(
+            tree, q, v, link, rotation, position, mass, com_local
+        )
+        xdd = np.empty(16)
+        for i in range(2):
+            xdd[6 * i : 6 * i + 3] = soles[i, k, 2] - Jdot_v[i, :3]
+            xdd[6 * i + 3 : 6 * i + 6] = -Jdot_v[i, 3:]
+        xdd[12:15] = com[k, 2] - Jdot_v_com
+        xdd[15] = -Jdot_v[2, 4]
+        _rows(J, Jf, J_com, xdd, swinging[k])
+        a = _bounded_step(J * np.expand_dims(w, 1), xdd * w, q, q_lower, q_upper)
+        A_G, Adot_v = _all_terms(tree, gravity, inertia, armature, q, v, True)[3:]
+        vs[k], accs[k] = v, a
+        L[k] = A_G[3:] @ v
+        rate[k] = A_G[3:] @ a + Adot_v[3:]
+    return qs, vs, accs, L, rate, worst
+
+
+@njit(cache=True)
+def _rows(J: np.ndarray, Jf: np.ndarray, J_com: np.ndarray, rhs: np.ndarray, swinging: int) -> None:
+    """Fill ``J`` (16 x nv) with the inverse kinematics' rows (each sole's position and
+    rotation, the CoM, the torso's pitch) and, with both soles down, turn the soles' y
+    and yaw rows of ``J`` and ``rhs`` (16,) into their mean and half-difference
+    (:func:`_weights`), in place."""
+    for i in range(2):
+        J[6 * i : 6 * i + 6] = Jf[i]
+    J[12:15] = J_com
+    J[15] = Jf[2, 4]
+    if swinging < 0:  # both down: the mean and the difference of y, of yaw
+        for a, b in ((1, 7), (5, 11)):
+            rhs[a], rhs[b] = 0.5 * (rhs[a] + rhs[b]), 0.5 * (rhs[a] - rhs[b])
+            mean, half = 0.5 * (J[a] + J[b]), 0.5 * (J[a] - J[b])
+            J[a], J[b] = mean, half
 
 
 @njit(cache=True)
@@ -338,33 +385,4 @@ def _difference(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     out[:3] = R1.T @ (q1[:3] - q0[:3])
     out[3:6] = rotation_log(R0.T @ R1)
     out[6:] = q1[7:] - q0[7:]
-    return out
-
-
-@njit(cache=True)
-def _velocities(qs: np.ndarray, dt: float) -> np.ndarray:
-    """(n, nv) central differences of the configurations ``qs`` sampled every ``dt``
-    (:func:`_difference` of the neighbours); zero at either end."""
-    n = len(qs)
-    v = np.zeros((n, qs.shape[1] - 1))
-    for k in range(1, n - 1):
-        v[k] = _difference(qs[k - 1], qs[k + 1]) / (2.0 * dt)
-    return v
-
-
-@njit(cache=True)
-def _momenta(
-    tree: tuple,
-    gravity: np.ndarray,
-    inertia: np.ndarray,
-    armature: np.ndarray,
-    qs: np.ndarray,
-    vs: np.ndarray,
-) -> np.ndarray:
-    """(n, 3) the angular momentum about the CoM of each sample, world axes, N m s:
-    ``A_G v``'s angular rows (:func:`coex_ctrl.dynamics.centroidal_map`)."""
-    out = np.empty((len(qs), 3))
-    for k in range(len(qs)):
-        A_G = _all_terms(tree, gravity, inertia, armature, qs[k], vs[k], True)[3]
-        out[k] = A_G[3:] @ vs[k]
     return out

@@ -132,15 +132,17 @@ class GaitReferences:
         self.servo = p.A @ self.servo + np.outer(p.B, jerk)
         return zmp_now
 
-    def com_plan(self) -> Callable[[float], np.ndarray]:
+    def com_plan(self) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The CoM reference :meth:`advance` and :meth:`com` give over the whole plan when
         plan time starts at 0 and follows the ticks: a function of plan time (s), the (3,)
-        world CoM, m (the end values after the plan)."""
-        xy, *_ = self.preview.com_trajectory(self.cart_table, self.servo[0])
+        world CoM, its velocity and acceleration, m, m/s, m/s² (the end values after the
+        plan)."""
+        xy, dxy, ddxy, _ = self.preview.com_trajectory(self.cart_table, self.servo[0])
 
-        def at(tau: float) -> np.ndarray:
+        def at(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             k = min(max(round(tau / self.config.dt), 0), len(xy) - 1)
-            return np.array([*xy[k], self.height(tau)[0]])
+            z, dz, ddz = self.height(tau)
+            return np.array([*xy[k], z]), np.array([*dxy[k], dz]), np.array([*ddxy[k], ddz])
 
         return at
 
