@@ -192,6 +192,39 @@ def test_touchdown_needs_the_sole_near_its_footprint(when: str, offset: float, l
     assert controller.contacts[sole].target == (1.0 if lands else 0.0)
 
 
+def test_a_sole_released_for_its_liftoff_is_held_until_it_swings() -> None:
+    """Tick by tick through the first liftoff's ramp, both soles sensed on the ground
+    and loaded: the sole being released is held (damped where it is) on every tick,
+    including the one where its ramp has reached zero before the swing starts, and is
+    never taken for a sole its sensor lost (brought down); then it swings."""
+    from coex_ctrl import kinematics
+    from coex_ctrl.interface import FootSensor
+
+    model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
+    q = standing_pose(model, KNEE)
+    config = WalkingConfig(gait=GAIT)
+    controller = WalkingController(model, q[7:], config)
+    kin = kinematics.compute(model, q, np.zeros(model.nv), list(controller.wbc.frames))
+    controller._start(kin)
+    step = controller.plan.steps[0]
+    sole = {"left": "l_sole", "right": "r_sole"}[step.side]
+    loaded = FootSensor(np.array([0.0, 0.0, 400.0, 0.0, 0.0, 0.0]), np.zeros(2), True)
+    state = SimpleNamespace(feet={"l_sole": loaded, "r_sole": loaded})
+    t = step.t_liftoff - config.ramp_time - 2 * config.dt
+    held_at_zero = 0
+    while True:
+        support = controller._support(controller.phases.update(t, state, kin))
+        if support.swinging is not None:
+            break
+        if controller.contacts[sole].target == 0.0:
+            assert support.released == {sole: True}, t
+            held_at_zero += controller.contacts[sole].weight == 0.0
+        t += config.dt
+        assert t < step.t_liftoff + 0.1
+    assert held_at_zero >= 1
+    assert support.swinging == sole
+
+
 def test_walking_refuses_native_daqp() -> None:
     model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
     with pytest.raises(ValueError, match="damped"):
