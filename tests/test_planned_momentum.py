@@ -206,7 +206,7 @@ def test_the_rates_are_the_derivatives_of_the_walk(walk, when: str) -> None:
     refs = GaitReferences(plan, standing, model.gravity, controller.config, pm.zmp_offset)
     com = np.array([np.stack(refs.com_plan()(tk)) for tk in times])
     rotations = {f: standing.rot[f] for f in soles}
-    q, v, a, L, rate, _ = _walk(model, pm.q[k], soles, rotations, swinging, com)
+    q, v, a, L, rate, _ = _walk(model, pm.q[k], soles, rotations, swinging, com, h)
     dq = _difference(q[0], q[2]) / (2 * h)
     assert np.abs(v[1] - dq).max() < 1e-3 * np.abs(v[1]).max()
     dv = (v[2] - v[0]) / (2 * h)
@@ -276,15 +276,16 @@ def test_the_walk_starts_at_the_height_it_was_planned_at(walk, knee: float) -> N
 
 
 def test_steps_the_legs_cannot_take_are_shortened() -> None:
-    """A light wearer with the upper body 3 cm back on the paper's free walk: on its
-    0.193 m steps the planned walk leaves a sole or the CoM centimetres off its path (the
-    trailing ankle and knee at their limits); the controller shortens the steps until it
-    is within ``REACH_TOLERANCE``, the longest of its tries that is, and its footsteps are
-    the shortened ones. A study wearer keeps the configured steps."""
+    """The lightest wearer of the uncertainty campaign (0.7 times the nominal mass) with
+    the upper body 3 cm back on the paper's free walk: on its 0.193 m steps the planned
+    walk leaves a sole or the CoM more than ``REACH_TOLERANCE`` off its path (the trailing
+    ankle and knee at their limits); the controller shortens the steps until it is
+    within it, the longest of its tries that is, and its footsteps are the shortened
+    ones. A study wearer keeps the configured steps."""
     scenario = load_scenario(SCENARIOS / "paper_free.toml")
     gait = gait_parameters(scenario)
     nominal = nominal_wearer()
-    light = custom_wearer(0.8 * nominal.mass, nominal.height)
+    light = custom_wearer(0.7 * nominal.mass, nominal.height)
     controller = build_controller(scenario, wearer_model(light, nominal.height, (-0.03, 0, 0)))
     step = controller.gait.step_length
     assert step < gait.step_length

@@ -59,6 +59,8 @@ _DAMPING = 1e-8  # of the Gauss-Newton steps
 _MAX_STEP = 0.1  # rad (or m): the largest change of a coordinate in one step
 _ITERATIONS = 20
 _TOLERANCE = 1e-6  # rad (or m): a step this small ends the iterations
+_REACHED = 1e-4  # m (or rad): a sample whose held rows are met this closely has their rates
+_STRAIGHT = 0.1  # rad: a knee bent less is near the leg's singularity (_walk_kernel)
 SwingPath = Callable[[np.ndarray, np.ndarray, float, float], Callable[[float], SwingSample]]
 ZmpOffset = Callable[[FootstepPlan, np.ndarray], np.ndarray]
 ComPlan = Callable[[ZmpOffset | None], Callable[[float], SwingSample]]
@@ -115,7 +117,7 @@ class PlannedMomentum:
             com = com_plan(offset)
             com_path = np.array([np.stack(com(t)) for t in self.times])
             self.com = com_path[:, 0]
-            walk = _walk(model, q, soles, rotations, swinging, com_path)
+            walk = _walk(model, q, soles, rotations, swinging, com_path, SAMPLE_TIME)
             self.q, self.v, self.a, self.L, self.rate, self.fit_error = walk
             self.rate[[0, -1]] = 0.0
             offset = self.zmp_offset
@@ -172,6 +174,7 @@ def _walk(
     rotations: dict[str, np.ndarray],
     swinging: np.ndarray,
     com: np.ndarray,
+    dt: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """The walk with the soles on ``soles`` (rotated as ``rotations``), the CoM on
     ``com`` and the torso's pitch upright, sample by sample from ``q_start``
@@ -180,12 +183,14 @@ def _walk(
     rows the stack holds.
 
     Args:
-        soles: sole frame -> (n, 3, 3) its position, velocity and acceleration.
+        soles: sole frame -> (n, 3, 3) its position, velocity and acceleration, at
+            samples ``dt`` apart (s).
         swinging: (n,) per sample the index in ``_SOLES`` of the sole in the air, or -1.
         com: (n, 3, 3) the CoM, its velocity and acceleration.
     """
     link, rotation, position = model.frame_arrays((*_SOLES, "torso"))
     weights = np.array([_weights(side) for side in (-1, 0, 1)])
+    knees = np.array([7 + j for j, name in enumerate(model.joint_names) if "knee" in name])
     return _walk_kernel(
         kinematics.tree(model),
         link,
@@ -204,6 +209,8 @@ def _walk(
         swinging,
         com,
         weights,
+        knees,
+        dt,
     )
 
 
@@ -243,20 +250,28 @@ def _walk_kernel(
     swinging: np.ndarray,
     com: np.ndarray,
     weights: np.ndarray,
+    knees: np.ndarray,
+    dt: float,
 ) -> tuple:
-    """:func:`_walk` compiled: per sample, from the previous samples' motion continued,
-    damped Gauss-Newton steps on the weighted rows (soles, CoM, torso pitch: frames 0, 1
-    and 2) with the joints at their limits held (:func:`_bounded_step`), no coordinate
-    moved by more than ``_MAX_STEP`` in a step, the joints clamped to their ranges; then
-    on the same rows ``J v = ẋ`` and ``J v̇ = ẍ - J̇ v`` for the targets' rates (the sole
-    rotations and the torso's pitch held still), and ``L = A_G v``,
-    ``L̇ = A_G v̇ + Ȧ_G v`` (angular rows)."""
+    """:func:`_walk` compiled, samples ``dt`` apart: per sample, from the previous
+    samples' motion continued, damped Gauss-Newton steps on the weighted rows (soles,
+    CoM, torso pitch: frames 0, 1 and 2) with the joints at their limits held
+    (:func:`_bounded_step`), no coordinate moved by more than ``_MAX_STEP`` in a step, the
+    joints clamped to their ranges. Where the rows are met (within ``_REACHED``) and
+    the knees (coordinates ``knees`` of ``q``) are bent by at least ``_STRAIGHT``, on the
+    same rows ``J v = ẋ`` and ``J v̇ = ẍ - J̇ v`` for the targets' rates (the sole
+    rotations and the torso's pitch held still). Elsewhere ``v`` and ``v̇`` are central
+    differences of the samples: legs stretched towards targets they cannot follow do
+    not move at the targets' rates, and at a straight knee, the leg's singularity, the
+    rows' answer is unbounded. Then ``L = A_G v`` and ``L̇ = A_G v̇ + Ȧ_G v`` (angular
+    rows)."""
     nq, n = len(q_start), len(com)
     nv = nq - 1
     zero = np.zeros(nv)
     q = q_start.copy()
-    qs, vs, accs = np.empty((n, nq)), np.empty((n, nv)), np.empty((n, nv))
-    L, rate = np.empty((n, 3)), np.empty((n, 3))
+    qs, vs, accs = np.zeros((n, nq)), np.zeros((n, nv)), np.zeros((n, nv))
+    L, rate = np.zeros((n, 3)), np.zeros((n, 3))
+    reached = np.zeros(n, dtype=np.bool_)
     worst = 0.0
     e = np.empty(16)
     J = np.empty((16, nv))
@@ -281,10 +296,15 @@ def _walk_kernel(
             q = _integrate(q, dx, q_lower, q_upper)
             if largest < _TOLERANCE:
                 break
+        error = 0.0
         for i in range(16):
             if w[i] >= _W_COM:
-                worst = max(worst, abs(e[i]))
+                error = max(error, abs(e[i]))
+        worst = max(worst, error)
         qs[k] = q
+        reached[k] = error <= _REACHED and np.abs(q[knees]).min() >= _STRAIGHT
+        if not reached[k]:
+            continue
         # The rates: the targets' velocities, then their accelerations less J̇ v.
         _, _, Jf, _, _, J_com, _ = _kinematics(
             tree, q, zero, link, rotation, position, mass, com_local
@@ -294,9 +314,9 @@ def _walk_kernel(
             xd[6 * i : 6 * i + 3] = soles[i, k, 1]
         xd[12:15] = com[k, 1]
         _rows(J, Jf, J_com, xd, swinging[k])
-        v = _bounded_step(J * np.expand_dims(w, 1), xd * w, q, q_lower, q_upper)
+        vs[k] = _bounded_step(J * np.expand_dims(w, 1), xd * w, q, q_lower, q_upper)
         _, _, _, Jdot_v, _, _, Jdot_v_com = _kinematics(
-            tree, q, v, link, rotation, position, mass, com_local
+            tree, q, vs[k], link, rotation, position, mass, com_local
         )
         xdd = np.empty(16)
         for i in range(2):
@@ -305,11 +325,17 @@ def _walk_kernel(
         xdd[12:15] = com[k, 2] - Jdot_v_com
         xdd[15] = -Jdot_v[2, 4]
         _rows(J, Jf, J_com, xdd, swinging[k])
-        a = _bounded_step(J * np.expand_dims(w, 1), xdd * w, q, q_lower, q_upper)
-        A_G, Adot_v = _all_terms(tree, gravity, inertia, armature, q, v, True)[3:]
-        vs[k], accs[k] = v, a
-        L[k] = A_G[3:] @ v
-        rate[k] = A_G[3:] @ a + Adot_v[3:]
+        accs[k] = _bounded_step(J * np.expand_dims(w, 1), xdd * w, q, q_lower, q_upper)
+    for k in range(1, n - 1):  # where the rows are not met: the samples' differences
+        if not reached[k]:
+            vs[k] = _difference(qs[k - 1], qs[k + 1]) / (2.0 * dt)
+    for k in range(1, n - 1):
+        if not reached[k]:
+            accs[k] = (vs[k + 1] - vs[k - 1]) / (2.0 * dt)
+    for k in range(n):
+        A_G, Adot_v = _all_terms(tree, gravity, inertia, armature, qs[k], vs[k], True)[3:]
+        L[k] = A_G[3:] @ vs[k]
+        rate[k] = A_G[3:] @ accs[k] + Adot_v[3:]
     return qs, vs, accs, L, rate, worst
 
 
