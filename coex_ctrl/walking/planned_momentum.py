@@ -18,10 +18,11 @@ kinematics on Table I's Jacobians (the soles on their footprints and swing paths
 on the servo's plan and the height path, the torso upright). At each sample the same
 weighted rows give the velocity ``v`` from the targets' velocities and the acceleration
 ``v̇`` from their accelerations less ``J̇ v``, and ``L̇ = A_G v̇ + Ȧ_G v`` from the
-centroidal map (differences of the samples spread the swing's onset over 20 ms either
-side of the liftoff, docs/experiments/035-liftoff-onset.md). The servo's CoM depends on
-the shift it is given, so the two are iterated, ``PASSES`` times from the plain reference. A
-prediction that moves the pelvis with the servo's CoM, rolls it over the stance hip and
+centroidal map: differences of the samples spread the swing's onset over 20 ms either
+side of the liftoff (docs/experiments/035-liftoff-onset.md). They remain where the walk
+does not meet its rows or a knee is nearly straight (the leg's singularity), where the
+rows' rates are not the walk's. The servo's CoM depends on the shift it is given, so
+the two are iterated, ``PASSES`` times from the plain reference. A prediction that moves the pelvis with the servo's CoM, rolls it over the stance hip and
 bends the stance leg as the walk does, where a swing leg alone under a pelvis carried at
 the standing height did not (docs/experiments/033-planned-momentum.md).
 
