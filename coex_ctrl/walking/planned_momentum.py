@@ -22,9 +22,10 @@ centroidal map: differences of the samples spread the swing's onset over 20 ms e
 side of the liftoff (docs/experiments/035-liftoff-onset.md). They remain where the walk
 does not meet its rows or a knee is nearly straight (the leg's singularity), where the
 rows' rates are not the walk's. The servo's CoM depends on the shift it is given, so
-the two are iterated, ``PASSES`` times from the plain reference. A prediction that moves the pelvis with the servo's CoM, rolls it over the stance hip and
-bends the stance leg as the walk does, where a swing leg alone under a pelvis carried at
-the standing height did not (docs/experiments/033-planned-momentum.md).
+the two are iterated, ``PASSES`` times from the plain reference. A prediction that moves
+the pelvis with the servo's CoM, rolls it over the stance hip and bends the stance leg as
+the walk does, where a swing leg alone under a pelvis carried at the standing height did
+not (docs/experiments/033-planned-momentum.md).
 
 Done once per model, for the plan's steps as the standing model would take them (same
 gait, so the same steps and timing as the walk's plan, wherever it starts).
