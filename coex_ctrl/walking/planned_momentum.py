@@ -22,7 +22,11 @@ centroidal map: differences of the samples spread the swing's onset over 20 ms e
 side of the liftoff (docs/experiments/035-liftoff-onset.md). They remain where the walk
 does not meet its rows or a knee is nearly straight (the leg's singularity), where the
 rows' rates are not the walk's. The servo's CoM depends on the shift it is given, so
-the two are iterated, ``PASSES`` times from the plain reference. A prediction that moves
+the two are iterated from the plain reference until a pass moves the servo's CoM by less
+than ``CONVERGED`` (at most ``MAX_PASSES``): a sideways CoM off the walk's by a few
+millimetres is a pelvis roll off by a few hundredths of a radian (the legs are rigid in
+the frontal plane), whose swing leg then moves the x ZMP by centimetres
+(docs/experiments/036-converged-passes.md). A prediction that moves
 the pelvis with the servo's CoM, rolls it over the stance hip and bends the stance leg as
 the walk does, where a swing leg alone under a pelvis carried at the standing height did
 not (docs/experiments/033-planned-momentum.md).
@@ -48,10 +52,11 @@ from coex_ctrl.kinematics import _kinematics
 from coex_ctrl.model import RobotModel
 from coex_ctrl.spatial import quat_to_rot, rotation_log
 
-__all__ = ["PASSES", "SAMPLE_TIME", "PlannedMomentum"]
+__all__ = ["CONVERGED", "MAX_PASSES", "SAMPLE_TIME", "PlannedMomentum"]
 
 SAMPLE_TIME = 0.01  # s, the walk's samples for L and its rate
-PASSES = 4  # servo and momentum iterated (docs/experiments/033-planned-momentum.md)
+CONVERGED = 1e-3  # m: a pass moving the servo's CoM less ends the iteration
+MAX_PASSES = 12  # servo and momentum iterated at most (docs/experiments/036-converged-passes.md)
 _SOLES = ("l_sole", "r_sole")
 _SIDE = {"left": "l_sole", "right": "r_sole"}
 # Weights of the inverse kinematics' rows (_weights): the soles held, the CoM and the
@@ -87,6 +92,9 @@ class PlannedMomentum:
     Attributes:
         times: (n,) the sample times, from 0 to the plan's end, s.
         com: (n, 3) the CoM of the walk planned in the last pass, world, m.
+        passes: how many passes were made.
+        pass_change: how far the last pass moved the servo's CoM (horizontal, largest
+            over the samples), m: below ``CONVERGED`` unless ``MAX_PASSES`` ran out.
         q: (n, nq) the model's configurations along the planned walk.
         v: (n, nv) its generalized velocities (base part in the base frame).
         a: (n, nv) its generalized accelerations ``v̇``.
@@ -115,13 +123,19 @@ class PlannedMomentum:
         soles, swinging = _sole_targets(plan, start, swing_path, self.times)
         rotations = {f: start.rot[f] for f in _SOLES}
         offset: ZmpOffset | None = None
-        for _ in range(PASSES):
+        self.com = None
+        self.pass_change = np.inf
+        self.passes = 0
+        while self.pass_change >= CONVERGED and self.passes < MAX_PASSES:
             com = com_plan(offset)
             com_path = np.array([np.stack(com(t)) for t in self.times])
+            if self.com is not None:
+                self.pass_change = float(np.abs(com_path[:, 0, :2] - self.com[:, :2]).max())
             self.com = com_path[:, 0]
             walk = _walk(model, q, soles, rotations, swinging, com_path, SAMPLE_TIME)
             self.q, self.v, self.a, self.L, self.rate, self.fit_error = walk
             self.rate[[0, -1]] = 0.0
+            self.passes += 1
             offset = self.zmp_offset
 
     def zmp_offset(self, plan: FootstepPlan, times: np.ndarray) -> np.ndarray:
