@@ -20,6 +20,8 @@ from coex_ctrl.walking import WalkingConfig, WalkingController
 from coex_ctrl.walking.controller import REACH_TOLERANCE, SHORTENING
 from coex_ctrl.walking.phases import swing_path
 from coex_ctrl.walking.planned_momentum import (
+    CONVERGED,
+    MAX_PASSES,
     SAMPLE_TIME,
     _bounded_step,
     _difference,
@@ -39,7 +41,12 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 def walk():
     """Wearer 8's coupled model standing as the paper scenarios stand (knees at 0.4 rad),
     a walking controller of the paper's gait on it, and the plan from its soles."""
-    m = coupled_spec(study_wearer(8)).compile()
+    return _walking(8)
+
+
+def _walking(wearer: int):
+    """The ``walk`` fixture's tuple for study wearer ``wearer``."""
+    m = coupled_spec(study_wearer(wearer)).compile()
     model = RobotModel.from_mujoco(m)
     q = standing_pose(model, knee=0.4)
     gait = GaitParameters(step_length=0.193, step_period=0.6, n_steps=6, t_start=1.0)
@@ -182,6 +189,23 @@ def test_the_planned_walk_puts_the_zmp_on_the_reference(walk) -> None:
     assert rms_cart[0] > 0.05
 
 
+def test_the_servo_on_the_planned_shift_walks_the_planned_com() -> None:
+    """The iteration's fixed point, on wearer 3's model (light: its passes converge
+    slowly, four of them left the next one 3.6 mm away): the servo given the planned
+    walk's shift plans the CoM that walk was made on, within twice ``CONVERGED`` at
+    every sample, after fewer than ``MAX_PASSES`` passes; the online references are this
+    servo, so the CoM the controller follows is the one whose momentum the shift
+    predicts."""
+    _, model, controller, plan, standing = _walking(3)
+    pm = controller.momentum
+    assert pm.passes < MAX_PASSES
+    assert pm.pass_change < CONVERGED
+    com = GaitReferences(plan, standing, model.gravity, controller.config, pm.zmp_offset)
+    servo = com.com_plan()
+    planned = np.array([servo(t)[0] for t in pm.times])
+    assert np.abs(planned[:, :2] - pm.com[:, :2]).max() < 2 * CONVERGED
+
+
 @pytest.mark.parametrize("when", ["double support", "after liftoff", "mid-swing"])
 def test_the_rates_are_the_derivatives_of_the_walk(walk, when: str) -> None:
     """``v``, ``v̇`` and ``L̇`` at a sample are the derivatives of the walk the inverse
@@ -277,16 +301,17 @@ def test_the_walk_starts_at_the_height_it_was_planned_at(walk, knee: float) -> N
 
 def test_steps_the_legs_cannot_take_are_shortened() -> None:
     """The lightest wearer of the uncertainty campaign (0.7 times the nominal mass) with
-    the upper body 3 cm back on the paper's free walk: on its 0.193 m steps the planned
-    walk leaves a sole or the CoM more than ``REACH_TOLERANCE`` off its path (the trailing
-    ankle and knee at their limits); the controller shortens the steps until it is
-    within it, the longest of its tries that is, and its footsteps are the shortened
-    ones. A study wearer keeps the configured steps."""
+    the upper body 5 cm back (the campaign's go to 3) on the paper's free walk: on its
+    0.193 m steps the planned walk leaves a sole or the CoM more than
+    ``REACH_TOLERANCE`` off its path (the trailing ankle and knee at their limits); the
+    controller shortens the steps until it is within it, the longest of its tries that
+    is, and its footsteps are the shortened ones. A study wearer keeps the configured
+    steps."""
     scenario = load_scenario(SCENARIOS / "paper_free.toml")
     gait = gait_parameters(scenario)
     nominal = nominal_wearer()
     light = custom_wearer(0.7 * nominal.mass, nominal.height)
-    controller = build_controller(scenario, wearer_model(light, nominal.height, (-0.03, 0, 0)))
+    controller = build_controller(scenario, wearer_model(light, nominal.height, (-0.05, 0, 0)))
     step = controller.gait.step_length
     assert step < gait.step_length
     assert controller.momentum.fit_error <= REACH_TOLERANCE
