@@ -160,15 +160,21 @@ def zmp_settling(trace: Trace, settle: float = 0.05, t_start: float = 4.0) -> di
 
     Returns:
         ``"x_error_max"`` and ``"x_error_p99"``: the largest and the 99th percentile of
-        ``|zmp_x - zmp_ref_x|``, m (NaN without such a sample); ``"x_p2p_ratio"``: the
-        paper's windowed peak-to-peak of ``zmp_x`` (:func:`paper_scores`, all samples)
-        over that of ``zmp_ref_x`` in the same windows.
+        ``|zmp_x - zmp_ref_x|``, m (NaN without such a sample); ``"x_error_max_unpushed"``:
+        the largest over those samples outside the steps a push disturbs, the step (from a
+        touchdown to the next) that holds a sample of ``trace.push_force`` and the step
+        after it, m (the walk's own landings, which the pushes' windows hide; NaN if every
+        step was pushed); ``"x_p2p_ratio"``: the paper's windowed peak-to-peak of
+        ``zmp_x`` (:func:`paper_scores`, all samples) over that of ``zmp_ref_x`` in the
+        same windows.
     """
     t = np.asarray(trace.t, dtype=float)
     error = np.abs(np.asarray(trace.zmp[:, 0] - trace.zmp_ref[:, 0], dtype=float))
     keep = np.isfinite(error) & (t >= t_start - 1e-9)
-    for t_k in np.asarray(trace.touchdowns, dtype=float).reshape(-1, 5)[:, 0]:
+    t_down = np.asarray(trace.touchdowns, dtype=float).reshape(-1, 5)[:, 0]
+    for t_k in t_down:
         keep &= ~((t >= t_k - 1e-9) & (t < t_k + settle - 1e-9))
+    unpushed = keep & ~_pushed_steps(t, np.asarray(trace.push_force, dtype=float), t_down)
     p2p = _windowed_p2p(
         trace,
         {"zmp": trace.zmp[:, 0], "ref": trace.zmp_ref[:, 0]},
@@ -180,8 +186,21 @@ def zmp_settling(trace: Trace, settle: float = 0.05, t_start: float = 4.0) -> di
     return {
         "x_error_max": float(error[keep].max()) if keep.any() else math.nan,
         "x_error_p99": float(np.percentile(error[keep], 99)) if keep.any() else math.nan,
+        "x_error_max_unpushed": float(error[unpushed].max()) if unpushed.any() else math.nan,
         "x_p2p_ratio": p2p["zmp"] / p2p["ref"] if p2p["ref"] > 0.0 else math.nan,
     }
+
+
+def _pushed_steps(t: np.ndarray, push_force: np.ndarray, t_down: np.ndarray) -> np.ndarray:
+    """Per sample, whether it lies in a step holding a push sample or in the step after.
+
+    The steps are the intervals between consecutive touchdowns ``t_down`` (s), the first
+    one open towards the start and the last towards the end of the trace.
+    """
+    edges = np.sort(t_down)
+    step = np.searchsorted(edges, t + 1e-9, side="right")  # 0 before the first touchdown
+    pushed = np.unique(step[np.linalg.norm(push_force, axis=1) > 0.0])
+    return np.isin(step, pushed) | np.isin(step, pushed + 1)
 
 
 def _polygon_signed_distance(p: np.ndarray, points: np.ndarray) -> float:

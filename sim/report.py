@@ -116,6 +116,66 @@ def _analysis_section(a: ScenarioAnalysis, paper: bool) -> list[str]:
     return lines
 
 
+def _median_range(x: np.ndarray, spec: str = ".3f") -> str:
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return "-"
+    return f"{np.median(x):{spec}} ({x.min():{spec}} to {x.max():{spec}})"
+
+
+def _quality_section(rows: list[dict], controllers: list[str]) -> list[str]:
+    """The walks' landings per controller, from each run's metrics (sim.metrics): the
+    sole's speed at the first sensed contact, the largest landing error, the x ZMP error
+    from 50 ms after each touchdown (:func:`sim.metrics.zmp_settling`; outside the pushed
+    steps too where a run was pushed) and its peak-to-peak over the reference's, with the
+    runs within 3 cm and within 1.1."""
+    settling = [m["zmp_settling"] for m in rows]
+    unpushed = [z.get("x_error_max_unpushed", math.nan) for z in settling]
+    pushed = any(
+        math.isfinite(u) and u != z["x_error_max"] for u, z in zip(unpushed, settling, strict=True)
+    )
+    head = "| controller | runs | sole down m/s, max | sole along m/s, max | landing mm, max "
+    head += "| x ZMP error m, median (range) | within 3 cm "
+    if pushed:
+        head += "| outside pushed steps m | within 3 cm "
+    head += "| p2p / reference | within 1.1 |"
+    lines = [
+        "Landings (the sole at its first sensed contact; the x ZMP error from 50 ms after "
+        "each touchdown; counts are runs):",
+        "",
+        head,
+        "|---" * (head.count("|") - 1) + "|",
+    ]
+    for c in controllers:
+        runs = [m for m in rows if m["task"]["controller"] == c]
+        if not runs:
+            continue
+
+        def col(f, runs=runs) -> np.ndarray:
+            return np.array([f(m) for m in runs], dtype=float)
+
+        down = col(lambda m: m["touchdowns"]["speed_down"]["max"])
+        along = col(lambda m: m["touchdowns"]["speed_along"]["max"])
+        landing = col(lambda m: m["diagnostics"].get("landing_error", {}).get("max", math.nan))
+        error = col(lambda m: m["zmp_settling"]["x_error_max"])
+        ratio = col(lambda m: m["zmp_settling"]["x_p2p_ratio"])
+        cells = [
+            c.upper(),
+            str(len(runs)),
+            _num(np.nanmax(down), ".3f"),
+            _num(np.nanmax(along), ".3f"),
+            _num(1000.0 * np.nanmax(landing), ".1f"),
+            _median_range(error),
+            str(int(np.sum(error <= 0.03))),
+        ]
+        if pushed:
+            unpushed = col(lambda m: m["zmp_settling"].get("x_error_max_unpushed", math.nan))
+            cells += [_median_range(unpushed), str(int(np.sum(unpushed <= 0.03)))]
+        cells += [_median_range(ratio), str(int(np.sum(ratio <= 1.1)))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
 def _scores_figure(df, a: ScenarioAnalysis, path: Path) -> None:
     fig, axes = plt.subplots(1, len(SCORES), figsize=(4.2 * len(SCORES), 3.6))
     xs = np.arange(len(a.controllers))
@@ -221,6 +281,8 @@ def _score_sections(df, rows: list[dict], index: dict, out: Path, figures: Path)
     for a in analyse(rows, index["controllers"]):
         lines += _analysis_section(a, index["analysis"] == "paper")
         group = df.loc[(df[list(a.group)] == pd.Series(a.group)).all(axis=1)]
+        keys = set(group["key"])
+        lines += _quality_section([m for m in rows if m["key"] in keys], index["controllers"])
         slug = _slug(a.scenario)
         _scores_figure(group, a, figures / f"scores_{slug}.png")
         lines += [f"![scores](figures/scores_{slug}.png)", ""]

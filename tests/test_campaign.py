@@ -264,6 +264,29 @@ def test_the_report_has_the_anova_table_and_the_plots(small, capsys):
     assert "local process pool of 2" in text  # the invocations, with their wall times
 
 
+def test_the_reports_landing_table_holds_each_controllers_runs(small, capsys):
+    """The landings table of the report: per controller its runs, the largest sole speeds
+    and landing error over them and the x ZMP errors' median and count within 3 cm, as
+    the runs' metrics give them."""
+    _, root, _, _, _ = small
+    assert main(["report", str(root / "pool")]) == 0
+    text = (root / "pool" / "report.md").read_text()
+    table = text.split("Landings (", 1)[1].split("\n\n", 2)[1].splitlines()[2:]
+    rows = {line.split(" | ")[0][2:]: line.split(" | ") for line in table}
+    metrics = list(_metrics(root / "pool").values())
+    for c in ("zif", "bac", "cmc"):
+        runs = [m for m in metrics if m["info"]["controller"] == c]
+        row = rows[c.upper()]
+        errors = np.array([m["zmp_settling"]["x_error_max"] for m in runs])
+        assert row[1] == str(len(runs)) == "2"
+        assert row[2] == f"{max(m['touchdowns']['speed_down']['max'] for m in runs):.3f}"
+        assert row[3] == f"{max(m['touchdowns']['speed_along']['max'] for m in runs):.3f}"
+        landing = max(m["diagnostics"]["landing_error"]["max"] for m in runs)
+        assert row[4] == f"{1000 * landing:.1f}"
+        assert row[5].startswith(f"{np.median(errors):.3f} (")
+        assert row[6] == str(int(np.sum(errors <= 0.03)))
+
+
 def test_report_of_a_folder_that_is_no_campaign_exits_2(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     assert "no campaign.json" in capsys.readouterr().err

@@ -389,3 +389,28 @@ def test_zmp_settling_leaves_out_the_50_ms_after_each_touchdown() -> None:
     missing = np.delete(events, np.flatnonzero(np.isclose(touchdowns, 4.6)), axis=0)
     trace = make_trace(t, rate, zmp=zmp, zmp_ref=zmp_ref, touchdowns=missing)
     assert zmp_settling(trace)["x_error_max"] == pytest.approx(0.09)
+
+
+def test_zmp_settling_unpushed_leaves_out_the_pushed_step_and_the_next() -> None:
+    """Touchdowns every 0.6 s from 1 s, the ZMP 1 cm ahead of its reference; a push from
+    6.0 to 6.1 s (in the step from 5.8 s) with the ZMP 8 cm off through that step and the
+    next (to 7.0 s), and 4 cm off in the step after those (7.0 to 7.6 s): the largest error
+    is the push's 8 cm, outside the two pushed steps the 4 cm; without a push both are
+    the same."""
+    rate = 100.0
+    t = times(12.0, rate)
+    touchdowns = np.arange(1.0, 12.0, 0.6)
+    x = np.full(len(t), 0.01)
+    x[(t >= 5.8 + 0.05) & (t < 7.0)] = 0.08
+    x[(t >= 7.0 + 0.05) & (t < 7.6)] = 0.04
+    zmp, zmp_ref, push = np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.zeros((len(t), 3))
+    zmp[:, 0] = x
+    push[(t >= 6.0) & (t < 6.1), 0] = 100.0
+    events = np.zeros((len(touchdowns), 5))
+    events[:, 0] = touchdowns
+    trace = make_trace(t, rate, zmp=zmp, zmp_ref=zmp_ref, touchdowns=events, push_force=push)
+    settling = zmp_settling(trace)
+    assert settling["x_error_max"] == pytest.approx(0.08)
+    assert settling["x_error_max_unpushed"] == pytest.approx(0.04)
+    unpushed = make_trace(t, rate, zmp=zmp, zmp_ref=zmp_ref, touchdowns=events)
+    assert zmp_settling(unpushed)["x_error_max_unpushed"] == pytest.approx(0.08)
