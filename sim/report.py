@@ -6,7 +6,9 @@ What it holds:
   or without sweeps): the runs that walked to the end and those that fell; the mean ± SD
   of the paper's three scores per controller over the wearers; with ``analysis =
   "paper"`` the repeated-measures ANOVA, the Bonferroni-corrected pairwise tests
-  (:mod:`sim.stats`) and the verdict on the paper's claim; ``scores_<scenario>.png``
+  (:mod:`sim.stats`) and the verdict on the paper's claim; the landings per controller
+  (sole speeds at the first contact, landing error, the x ZMP error after each touchdown
+  and its peak-to-peak, the runs within 3 cm and 1.1); ``scores_<scenario>.png``
   (each score per controller, one point per wearer, the same wearer's points joined: the
   repeated measures the ANOVA compares) and ``trace_<scenario>.png`` (the measured ZMP,
   x and y, and torso pitch rate of a representative run, the first controller's wearer
