@@ -94,16 +94,17 @@ def test_zif_shift_is_the_virtual_mass_spring_damper_driven_by_the_zmp_error(dam
 
 
 def test_bac_shift_is_the_leaky_admittance_of_the_zmp_error() -> None:
-    """δ̇ = A (p - p_d) - δ / T_l (bac.py's docstring, after Kajita et al. 2010): a steady
-    error E from rest gives δ(t) = A E T_l (1 - exp(-t / T_l)), to the tick's Euler step."""
+    """δ̇ = A (p_x - p_d,x) - δ / T_l (bac.py's docstring, after Kajita et al. 2010): a
+    steady error E from rest gives δ(t) = A E T_l (1 - exp(-t / T_l)), to the tick's Euler
+    step."""
     A, T_l = 2.0, 1.0
     bac = AdmittanceFeedback(mass=120.0, admittance=A, leak_time=T_l)
-    E = np.array([0.01, -0.005])
-    s = _signals(zmp=E)  # the robot still on its plan: p_d = p_ref = 0
+    E = 0.01
+    s = _signals(zmp=np.array([E, -0.005]))  # the robot still on its plan: p_d = p_ref = 0
     times = np.arange(1, 3001) * 0.001
     shifts = np.array([bac.update(s).diagnostics["bac_shift"] for _ in times])
-    exact = A * T_l * E[None, :] * (1.0 - np.exp(-times / T_l))[:, None]
-    np.testing.assert_allclose(shifts, exact, atol=1e-3 * A * T_l * np.abs(E).max())
+    exact = A * T_l * E * (1.0 - np.exp(-times / T_l))
+    np.testing.assert_allclose(shifts, exact, atol=1e-3 * A * T_l * E)
 
 
 def test_bac_desired_zmp_follows_a_dcm_position_error() -> None:
@@ -136,7 +137,7 @@ def test_bac_desired_zmp_follows_the_dcm_error() -> None:
     expected = (1.0 + 2.0 / OMEGA) * 0.1 / OMEGA
     np.testing.assert_allclose(cmd.diagnostics["bac_zmp_desired"], [expected, 0.0])
     # The measured ZMP is behind the desired one: the CoM reference slows (moves back).
-    assert cmd.diagnostics["bac_shift"][0] < 0
+    assert cmd.diagnostics["bac_shift"] < 0
 
 
 def test_bac_double_support_force_share_follows_the_desired_zmp() -> None:
@@ -216,14 +217,15 @@ def test_released_sole_keeps_its_wrench_but_not_the_stance_rows(model: RobotMode
     assert contacts["r_sole"].weight == 0.0 and not contacts["r_sole"].releasing
 
 
-def test_bac_sideways_admittance_runs_in_single_support_only() -> None:
-    """A sideways ZMP error moves the CoM reference in single support; in double support
-    (the CoM's y still tracked) the force split acts instead and the shift stays zero."""
-    error = np.array([0.0, 0.02])
-    single, double = AdmittanceFeedback(mass=120.0), AdmittanceFeedback(mass=120.0)
-    for _ in range(100):
-        single.update(_signals(zmp=error))
-        cmd = double.update(_signals(zmp=error, single_support=False))
-    assert single.delta[1] > 0.0
-    assert double.delta[1] == 0.0
-    assert cmd.levels[0].tasks[0].axes == ("x", "y", "z")
+def test_bac_has_no_sideways_admittance() -> None:
+    """A sideways ZMP error, in single and in double support (the CoM's y tracked in both),
+    leaves the CoM reference's y on the plan (bac.py's docstring: only the force split
+    acts sideways); the same error along x moves the x reference."""
+    for single in (True, False):
+        sideways, forwards = AdmittanceFeedback(mass=120.0), AdmittanceFeedback(mass=120.0)
+        for _ in range(100):
+            cmd = sideways.update(_signals(zmp=np.array([0.0, 0.02]), single_support=single))
+            ahead = forwards.update(_signals(zmp=np.array([0.02, 0.0]), single_support=single))
+        assert cmd.levels[0].tasks[0].axes == ("x", "y", "z")
+        np.testing.assert_array_equal(cmd.com_ref, [0.0, 0.0, 0.99])
+        assert ahead.com_ref[0] > 0.0 and ahead.com_ref[1] == 0.0
