@@ -172,12 +172,20 @@ class GaitSection:
     com_dip: float = _f(
         _WALKING.com_dip, "how far the CoM height comes down in each double support, m", 0.0, 0.1
     )
-    step_adjustment_limit: float = _f(
-        _WALKING.step_adjustment_limit,
-        "largest DCM step adjustment of a footprint along x, m (0: off)",
-        0.0,
-        0.3,
+    step_adaptation: bool = _f(
+        _WALKING.step_adaptation, "adapt the swing's footprint and touchdown time to the DCM"
     )
+    adaptation_dead_band: float = _f(
+        _WALKING.adaptation_dead_band,
+        "the DCM error the step adaptation leaves to the feedback law, m",
+        0.0,
+        0.2,
+    )
+    max_step: float = _f(
+        _WALKING.max_step, "farthest footprint from the stance sole along x, m", 0.05, 0.6
+    )
+    swing_min: float = _f(_WALKING.swing_min, "shortest adapted swing, s", 0.05, 5.0)
+    swing_max: float = _f(_WALKING.swing_max, "longest adapted swing, s", 0.05, 5.0)
 
 
 # Keys of earlier versions: the new key, or why the key went.
@@ -186,9 +194,13 @@ RENAMED = {
         f"controller.{k}": f"gains.{k}"
         for k in ("kp_com", "kd_com", "kp_torso", "kd_torso", "kp_posture", "kd_posture")
     },  # fmt: skip
-    "gait.step_adjustment": "gait.step_adjustment_limit",
 }
 REMOVED = {
+    **{
+        k: "the DCM step adjustment gave way to the step adaptation, gait.step_adaptation"
+        " (docs/experiments/038-step-adaptation.md)"
+        for k in ("gait.step_adjustment", "gait.step_adjustment_limit")
+    },
     "gait.horizontal_end": "the swing's horizontal path is always the quintic"
     " (docs/experiments/004-swing-path.md)",
     "gait.swing_ramp": "the swing's horizontal path is always the quintic"
@@ -419,6 +431,11 @@ def _check_references(s: Scenario) -> None:
         raise ScenarioError(
             f"gait.landing_lead: expected at most gait.landing_time ({g.landing_time:g} s), "
             f"got {g.landing_lead:g}"
+        )
+    if g.swing_max < g.swing_min:
+        raise ScenarioError(
+            f"gait.swing_max: expected at least gait.swing_min ({g.swing_min:g} s), "
+            f"got {g.swing_max:g}"
         )
     bodies = robot_body_names()
     for k, push in enumerate(s.pushes):

@@ -67,7 +67,10 @@ BAD = {
     ),
     "gain out of range": ("[gains]\nkp_com = -1.0\n", "gains.kp_com"),
     "gain under its old key": ("[controller]\nkp_com = 90.0\n", "now gains.kp_com"),
-    "renamed gait key": ("[gait]\nstep_adjustment = 0.05\n", "now gait.step_adjustment_limit"),
+    "removed step adjustment": (
+        "[gait]\nstep_adjustment_limit = 0.05\n",
+        "gait.step_adjustment_limit was removed: the DCM step adjustment gave way",
+    ),
     "removed swing option": ("[gait]\nswing_ramp = 0.05\n", "gait.swing_ramp was removed"),
     "removed touchdown depth": (
         "[gait]\ntouchdown_depth = 0.005\n",

@@ -113,47 +113,30 @@ def test_rerun_log_shows_push_zmp_and_phase(first_steps, tmp_path) -> None:
     assert pushed.size and PUSH.start <= pushed.min() and pushed.max() < PUSH.start + 0.1
 
 
-def test_step_adjustment_moves_the_plan_by_the_grown_dcm_error() -> None:
-    """At liftoff a DCM error e (the CoM behind the preview servo's, at rest) moves the
-    next footprint and all later ones by e exp(ω T) along x (T the swing), bounded by the
-    limit; the earlier footprints, the timing and the y stay; the ZMP reference follows
-    the moved footprints; plan_offset adds the moves up."""
+def test_moved_footprints_move_the_zmp_reference_and_the_servo() -> None:
+    """A footprint moved by dx along x, and those after it: the ZMP reference from its
+    touchdown on follows them (dx in single support on it, y unchanged), before it nothing
+    changes; the servo's CoM moves by dx; plan_offset adds the moves up."""
     from coex_ctrl import kinematics
+    from coex_ctrl.gait import shift_steps
 
     model = RobotModel.from_mujoco(coupled_spec(study_wearer(2)).compile())
     q = standing_pose(model, KNEE)
-    config = WalkingConfig(gait=GAIT, step_adjustment_limit=0.05)
+    config = WalkingConfig(gait=GAIT)
     controller = WalkingController(model, q[7:], config)
     kin = kinematics.compute(model, q, np.zeros(model.nv), list(controller.wbc.frames))
     controller._start(kin)
-    state = SimpleNamespace(v=np.zeros(model.nv))
-    before, table = controller.plan, controller.references.zmp_table.copy()
-    controller.phases.step_index = 2
-    step = before.steps[2]
-    T = step.t_touchdown - step.t_liftoff
-    controller.references.servo[:] = 0.0
-    controller.references.servo[0] = kin.com[:2] + [0.01, 0.0]  # the CoM 1 cm behind, both at rest
-    controller._adjust_footsteps(state, kin)
-    shift = -0.01 * np.exp(controller.references.omega * T)
-    assert -0.05 < shift < -0.02
-    for k, (old, new) in enumerate(zip(before.steps, controller.plan.steps, strict=True)):
-        moved = shift if k >= 2 else 0.0
-        assert new.position == pytest.approx(old.position + [moved, 0.0])
-        assert new.t_touchdown == old.t_touchdown
-    assert controller.references.plan_offset == pytest.approx(shift)
+    references = controller.references
+    before, table, servo = controller.plan, references.zmp_table.copy(), references.servo.copy()
+    moved = shift_steps(before, 2, np.array([0.03, 0.0]))
+    references.move_footprints(moved, 0.03)
+    references.move_footprints(moved, 0.0)
+    assert references.plan_offset == pytest.approx(0.03)
+    assert references.servo[0] == pytest.approx(servo[0] + [0.03, 0.0])
     i = round(before.steps[3].t_liftoff / config.dt)  # single support on footprint 2
-    assert controller.references.zmp_table[i, 0] == pytest.approx(table[i, 0] + shift)
-    assert controller.references.zmp_table[i, 1] == pytest.approx(table[i, 1])
-    assert np.array_equal(
-        controller.references.zmp_table[: round(step.t_liftoff / config.dt)],
-        table[: round(step.t_liftoff / config.dt)],
-    )
-    controller.references.servo[0, 0] = kin.com[0] - 0.1  # 10 cm ahead: the move is bounded
-    controller._adjust_footsteps(state, kin)
-    assert controller.plan.steps[2].position[0] == pytest.approx(
-        before.steps[2].position[0] + shift + 0.05
-    )
-    assert controller.references.plan_offset == pytest.approx(shift + 0.05)
+    assert references.zmp_table[i] == pytest.approx(table[i] + [0.03, 0.0])
+    touchdown = round(before.steps[2].t_touchdown / config.dt)
+    assert np.array_equal(references.zmp_table[:touchdown], table[:touchdown])
 
 
 @pytest.mark.parametrize(
@@ -264,7 +247,7 @@ def test_scenarios_build_the_walking_controller(name: str) -> None:
     assert isinstance(controller.feedback, FEEDBACKS[name])
     assert controller.config.gait.step_length == walk.gait.step_length
     assert controller.config.clearance == walk.gait.clearance
-    assert controller.config.step_adjustment_limit == walk.gait.step_adjustment_limit == 0.0
+    assert controller.config.step_adaptation is walk.gait.step_adaptation is False
     assert controller.config.com_dip == walk.gait.com_dip == 0.01
     assert controller.config.gains.kp_com == walk.gains.kp_com == 90.0
     assert controller.config.gains.torso_damping == walk.gains.torso_damping == 0.04
@@ -367,3 +350,110 @@ def test_quiet_stance_keeps_the_zmp_off_the_sole_edges(controller: str, wearer: 
     error = trace.zmp[settled, 0] - trace.zmp_ref[settled, 0]
     assert np.all(np.isfinite(error))
     assert np.max(np.abs(error)) < 0.03, f"ZMP x error up to {np.max(np.abs(error)):.3f} m"
+
+
+def _phase_machine(config: WalkingConfig):
+    """A phase machine on a two-step plan, its soles' contacts, and a sensor state and
+    kinematics whose soles stay where the plan started them."""
+    from coex_ctrl.contacts import FlatFootContact
+    from coex_ctrl.gait import plan_footsteps
+    from coex_ctrl.walking.phases import SOLE, PhaseMachine
+
+    gait = GaitParameters(step_length=0.1, n_steps=2, t_start=0.5, first_swing="left")
+    plan = plan_footsteps(gait, np.array([0.0, 0.088]), np.array([0.0, -0.088]))
+    contacts = {f: FlatFootContact(f, mu=0.7, f_max=3000.0, ramp_time=0.05) for f in SOLE.values()}
+    machine = PhaseMachine(plan, contacts, 0.0, config)
+    feet = {
+        f: SimpleNamespace(contact=True, wrench=np.array([0.0, 0.0, 500.0, 0.0, 0.0, 0.0]))
+        for f in SOLE.values()
+    }
+    kin = SimpleNamespace(pos={"l_sole": np.array([0.0, 0.088, 0.0]), "r_sole": np.zeros(3)})
+    return machine, plan, SimpleNamespace(feet=feet), kin
+
+
+def test_a_late_touchdown_is_forced_after_max_delay() -> None:
+    """The swing sole never reports contact: the plan waits for it from the planned
+    touchdown, and after max_delay of clock the touchdown is forced."""
+    config = WalkingConfig(max_delay=0.1)
+    machine, plan, state, kin = _phase_machine(config)
+    t = 0.0
+    while machine.swinging is None:
+        t += config.dt
+        machine.update(t, state, kin)
+    state.feet["l_sole"].contact = False
+    while machine.swinging is not None:
+        t += config.dt
+        machine.update(t, state, kin)
+        assert t < plan.steps[0].t_touchdown + 0.2, "the plan waited past max_delay"
+    assert t == pytest.approx(plan.steps[0].t_touchdown + config.max_delay, abs=3 * config.dt)
+    assert machine.delay == pytest.approx(config.max_delay, abs=3 * config.dt)
+
+
+def test_the_plan_rate_runs_plan_time_faster_and_scales_the_swing_targets() -> None:
+    config = WalkingConfig()
+    machine, plan, state, kin = _phase_machine(config)
+    t = 0.0
+    while machine.swinging is None:
+        t += config.dt
+        tau = machine.update(t, state, kin)
+    state.feet["l_sole"].contact = False
+    machine.rate = 1.5
+    for _ in range(100):
+        t += config.dt
+        last, tau = tau, machine.update(t, state, kin)
+        assert tau - last == pytest.approx(1.5 * config.dt)
+    pos, vel, acc = machine.swing_target(tau)
+    p, v, a = machine.swing_path(tau)
+    np.testing.assert_array_equal(pos, p)
+    np.testing.assert_allclose(vel, 1.5 * v)
+    np.testing.assert_allclose(acc, 2.25 * a)
+
+
+def _walk_wearer_2(config: WalkingConfig, duration: float, pushes: list[Push]):
+    """Wearer 2 walks GAIT on its own model; returns the controller and the run."""
+    wearer = study_wearer(2)
+    world = build_world(wearer, WorldConfig())
+    world.reset(standing_pose(world.robot, KNEE))
+    model = RobotModel.from_mujoco(coupled_spec(wearer).compile())
+    controller = WalkingController(model, standing_pose(model, KNEE)[7:], config)
+    return controller, run(world, controller, RunConfig(duration=duration), pushes)
+
+
+def test_the_step_adaptation_leaves_an_undisturbed_walk_on_its_footsteps() -> None:
+    """Undisturbed, the DCM error stays inside the dead band: the same footprints (within
+    1 mm) and touchdown times as without the adaptation, the plan's rate 1 throughout."""
+    runs = {
+        on: _walk_wearer_2(WalkingConfig(gait=GAIT, step_adaptation=on), 4.6, [])
+        for on in (False, True)
+    }
+    (off, off_run), (adapted, on_run) = runs[False], runs[True]
+    assert not on_run.outcome.fell and adapted.phases.step_index >= 3
+    assert adapted.phases.landed.keys() == off.phases.landed.keys()
+    for k, landed in adapted.phases.landed.items():
+        assert np.linalg.norm(landed[:2] - off.phases.landed[k][:2]) < 1e-3, k
+    np.testing.assert_allclose(on_run.trace.touchdowns[:, 0], off_run.trace.touchdowns[:, 0])
+    assert np.all(on_run.trace.diagnostics["plan_rate"] == 1.0)
+    assert adapted.references.plan_offset == 0.0
+
+
+def test_after_a_forward_push_in_single_support_the_next_foot_lands_further_and_walks_on() -> None:
+    """A 40 N s forward push early in the first left support (the right foot swinging),
+    beyond what the feedback law absorbs within the swing: with the adaptation that
+    footprint, and the plan after it, move forward (the swing retimed too), the foot lands
+    on the moved footprint, not the plan's, and the walk goes on."""
+    from coex_ctrl.gait import plan_footsteps
+
+    step = plan_footsteps(GAIT, np.zeros(2), np.zeros(2)).steps[1]
+    assert step.side == "right"
+    swing = step.t_liftoff + 0.05
+    push = Push("pelvis", (800.0, 0.0, 0.0), swing, 0.05, 0.01)
+    controller, result = _walk_wearer_2(
+        WalkingConfig(gait=GAIT, step_adaptation=True), swing + 1.5, [push]
+    )
+    assert not result.outcome.fell, result.outcome.fall_reason
+    assert controller.phases.step_index >= 4
+    assert controller.references.plan_offset > 0.04
+    assert np.any(result.trace.diagnostics["plan_rate"] != 1.0)
+    moved, landed = controller.plan.steps[1].position, controller.phases.landed[1][:2]
+    assert moved[0] > step.position[0] + 0.04  # the world's soles start at x = 0, as here
+    assert np.linalg.norm(landed - moved) < 0.015

@@ -3,7 +3,8 @@
 Modules: :mod:`coex_ctrl.gait.footsteps` (gait parameters, footsteps and support phases),
 :mod:`coex_ctrl.gait.zmp` (the ZMP reference), :mod:`coex_ctrl.gait.preview` (Kajita 2003
 preview control of the cart-table model), :mod:`coex_ctrl.gait.swing` (swing-foot
-trajectories), :mod:`coex_ctrl.gait.height` (the CoM height, lower in double support).
+trajectories), :mod:`coex_ctrl.gait.height` (the CoM height, lower in double support),
+:mod:`coex_ctrl.gait.step_adaptation` (where and when the swing foot lands, from the DCM).
 World frame: z up, x forward, y left; SI units.
 """
 
@@ -17,7 +18,8 @@ from coex_ctrl.gait.footsteps import (
 )
 from coex_ctrl.gait.height import com_height
 from coex_ctrl.gait.preview import PreviewController
-from coex_ctrl.gait.swing import minimum_jerk, swing_trajectory
+from coex_ctrl.gait.step_adaptation import StepAdaptation, StepBounds, StepWeights, adapt_step
+from coex_ctrl.gait.swing import SwingTrajectory, minimum_jerk, swing_trajectory
 from coex_ctrl.gait.zmp import zmp_reference
 
 __all__ = [
@@ -26,6 +28,11 @@ __all__ = [
     "GaitParameters",
     "Phase",
     "PreviewController",
+    "StepAdaptation",
+    "StepBounds",
+    "StepWeights",
+    "SwingTrajectory",
+    "adapt_step",
     "com_height",
     "minimum_jerk",
     "plan_footsteps",

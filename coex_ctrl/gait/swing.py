@@ -27,11 +27,9 @@ rest on ``p1`` at ``t1``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-__all__ = ["minimum_jerk", "swing_trajectory"]
+__all__ = ["SwingTrajectory", "minimum_jerk", "swing_trajectory"]
 
 SwingSample = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -64,7 +62,7 @@ def swing_trajectory(
     landing_time: float = 0.0,
     landing_speed: float = 0.0,
     landing_lead: float = 0.0,
-) -> Callable[[float], SwingSample]:
+) -> SwingTrajectory:
     """Swing-foot trajectory from ``p0`` at ``t0`` to the footprint ``p1`` at ``t1``.
 
     Args:
@@ -79,9 +77,10 @@ def swing_trajectory(
             (``0 <= lead <= T_d``).
 
     Returns:
-        A function of the time t (s) giving the foot's (3,) position (m), velocity (m/s) and
-        acceleration (m/s^2): at rest on ``p0`` before ``t0``, descending at ``v`` over
-        ``p1`` after ``t1 - T_d`` (module docstring).
+        The path (:class:`SwingTrajectory`), a function of the time t (s) giving the foot's
+        (3,) position (m), velocity (m/s) and acceleration (m/s^2): at rest on ``p0``
+        before ``t0``, descending at ``v`` over ``p1`` after ``t1 - T_d`` (module
+        docstring).
 
     Raises:
         ValueError: a position that is not a finite 3-vector, ``t1 <= t0``, or a clearance
@@ -109,34 +108,102 @@ def swing_trajectory(
         raise ValueError(
             f"landing_lead must be in [0, landing_time = {landing_time:g}] s, got {landing_lead}"
         )
-    t_a = t1 - landing_time
-    duration = t_a - t0
-    h_d = landing_speed * (landing_time - landing_lead)
-    travel = (p1 - p0) * np.array([1.0, 1.0, 0.0])
-    D = p1[2] + h_d - p0[2]
-    V = -landing_speed * duration
-    descent = np.array([0.0, 0.0, -landing_speed])
+    return SwingTrajectory(
+        p0,
+        p1,
+        t0,
+        t1 - landing_time,
+        clearance,
+        landing_speed,
+        landing_speed * (landing_time - landing_lead),
+    )
 
-    def sample(t: float) -> SwingSample:
+
+class SwingTrajectory:
+    """The swing of :func:`swing_trajectory`, called with the time t (s) for the foot's (3,)
+    position (m), velocity (m/s) and acceleration (m/s^2), and moved to a new footprint
+    mid-swing by :meth:`retarget`.
+
+    Attributes:
+        footprint: (3,) where the foot lands now (the last retarget's), m.
+    """
+
+    def __init__(
+        self,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        t0: float,
+        t_a: float,
+        clearance: float,
+        landing_speed: float,
+        h_d: float,
+    ) -> None:
+        self.p0, self.t0, self.t_a = p0, t0, t_a
+        self.footprint = p1.copy()
+        self.duration = t_a - t0
+        self.clearance = clearance
+        self.landing_speed = landing_speed
+        self.h_d = h_d
+        self.travel = (p1 - p0) * np.array([1.0, 1.0, 0.0])
+        # the retargets' horizontal terms: p0 + q(s) (travel + A) - B (retarget's docstring)
+        self.A = np.zeros(3)
+        self.B = np.zeros(3)
+
+    def _s(self, t: float) -> float:
+        return (t - self.t0) / self.duration
+
+    def retarget(self, t: float, footprint: np.ndarray) -> None:
+        """Land on ``footprint`` ((2,) or (3,) world, m; the height stays the path's)
+        instead, from the time ``t`` (s) on.
+
+        The rest of the horizontal travel is stretched to the new footprint: with
+        ``q_t = q(s(t))``, the path adds ``(q(s) - q_t) / (1 - q_t) Δ`` to the old one
+        (``Δ`` the footprint's move), so that the position is continuous at ``t`` and
+        ends on the new footprint, at rest, at the same time. Successive retargets sum
+        into ``q(s) A - B``. The height path is unchanged.
+
+        Raises:
+            ValueError: at or after the end of the horizontal travel (nothing is left to
+                stretch), or a non-finite footprint.
+        """
+        target = np.asarray(footprint, dtype=float)[:2]
+        if target.shape != (2,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"retarget: footprint must be finite (x, y), got {footprint!r}")
+        q_t = minimum_jerk(min(max(self._s(t), 0.0), 1.0))[0]
+        if q_t >= 1.0 - 1e-9:
+            raise ValueError(
+                f"retarget: the horizontal travel is over at t = {self.t_a:g} s, asked at {t:g}"
+            )
+        delta = np.zeros(3)
+        delta[:2] = target - self.footprint[:2]
+        self.A += delta / (1.0 - q_t)
+        self.B += q_t * delta / (1.0 - q_t)
+        self.footprint[:2] = target
+
+    def __call__(self, t: float) -> SwingSample:
         """Position (m), velocity (m/s) and acceleration (m/s^2) of the foot at ``t`` (s)."""
-        if t <= t0:
+        p0, p1, v = self.p0, self.footprint, self.landing_speed
+        if t <= self.t0:
             return p0.copy(), np.zeros(3), np.zeros(3)
-        if t >= t_a:
-            z = p1[2] + h_d - landing_speed * (t - t_a)
-            return np.array([p1[0], p1[1], z]), descent.copy(), np.zeros(3)
-        s = (t - t0) / duration
+        if t >= self.t_a:
+            z = p1[2] + self.h_d - v * (t - self.t_a)
+            return np.array([p1[0], p1[1], z]), np.array([0.0, 0.0, -v]), np.zeros(3)
+        T = self.duration
+        s = self._s(t)
         q, dq, ddq = minimum_jerk(s)
         r, dr, ddr = unit_arrival_velocity(s)
         u = s * (1.0 - s)
-        bump = 64.0 * clearance * u**3
-        dbump = 192.0 * clearance * u**2 * (1.0 - 2.0 * s)
-        ddbump = 384.0 * clearance * u * ((1.0 - 2.0 * s) ** 2 - u)
-        pos = p0 + q * travel
-        vel = dq * travel / duration
-        acc = ddq * travel / duration**2
+        h = self.clearance
+        bump = 64.0 * h * u**3
+        dbump = 192.0 * h * u**2 * (1.0 - 2.0 * s)
+        ddbump = 384.0 * h * u * ((1.0 - 2.0 * s) ** 2 - u)
+        travel = self.travel + self.A
+        pos = p0 + q * travel - self.B
+        vel = dq * travel / T
+        acc = ddq * travel / T**2
+        D = p1[2] + self.h_d - p0[2]
+        V = -v * T
         pos[2] = p0[2] + D * q + V * r + bump
-        vel[2] = (D * dq + V * dr + dbump) / duration
-        acc[2] = (D * ddq + V * ddr + ddbump) / duration**2
+        vel[2] = (D * dq + V * dr + dbump) / T
+        acc[2] = (D * ddq + V * ddr + ddbump) / T**2
         return pos, vel, acc
-
-    return sample

@@ -24,7 +24,14 @@ from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.controller import SafeFallback, check_state
 from coex_ctrl.feedback import Feedback, FeedbackSignals, make_feedback
 from coex_ctrl.gains import Gains, check_solver
-from coex_ctrl.gait import FootstepPlan, GaitParameters, plan_footsteps
+from coex_ctrl.gait import (
+    FootstepPlan,
+    GaitParameters,
+    StepBounds,
+    adapt_step,
+    plan_footsteps,
+    shift_steps,
+)
 from coex_ctrl.interface import Command, State
 from coex_ctrl.model import RobotModel
 from coex_ctrl.wbc import WholeBodyQP
@@ -40,6 +47,8 @@ __all__ = ["WalkingConfig", "WalkingController"]
 REACH_TOLERANCE = 0.01  # m: the planned walk's largest sole or CoM error the legs may leave
 SHORTENING = 0.95  # each try's step length over the last one's, where they leave more
 MAX_SHORTENINGS = 6
+FREEZE = 0.03  # s: the step adaptation's last change this long before the swing's travel ends
+MAX_RATE = 1.2  # plan time at most this much faster than the clock in an adapted swing
 
 
 @dataclass(frozen=True)
@@ -62,9 +71,13 @@ class WalkingConfig:
         landing_speed: the speed of that descent, m/s.
         landing_lead: how long before the planned touchdown the descent passes the
             ground, s, so that the sole lands (and its sensor reports contact) by then.
-        step_adjustment_limit: largest move of the footprints along x by one DCM step
-            adjustment, m (0: the plan's footprints;
-            docs/experiments/006-dcm-step-adjustment.md).
+        step_adaptation: adapt the swing's footprint along x and its touchdown time to the
+            measured DCM (:mod:`coex_ctrl.gait.step_adaptation`; off: the plan's).
+        adaptation_dead_band: the DCM error, against the servo's, that the adaptation
+            leaves to the feedback law, m: it answers only the part beyond
+            (docs/experiments/038-step-adaptation.md).
+        max_step: the farthest a footprint may land from the stance sole along x, m.
+        swing_min, swing_max: the shortest and longest swing, liftoff to touchdown, s.
         kp_swing, kd_swing: swing-sole position and orientation task, 1/s², 1/s: stiff
             enough that the sole follows its slow landing on a model whose legs are not
             the wearer's (docs/experiments/031-slow-landing.md).
@@ -107,7 +120,11 @@ class WalkingConfig:
     gains: Gains = field(default_factory=Gains)
     clearance: float = 0.025
     com_dip: float = 0.0
-    step_adjustment_limit: float = 0.0
+    step_adaptation: bool = False
+    adaptation_dead_band: float = 0.02
+    max_step: float = 0.25
+    swing_min: float = 0.2
+    swing_max: float = 0.5
     kp_swing: float = 1600.0
     kd_swing: float = 80.0
     ramp_time: float = 0.05
@@ -213,6 +230,7 @@ class WalkingController:
         self.tasks: WalkingTasks | None = None
         self.failures = 0
         self.skips = 0
+        self._swing: tuple[int, np.ndarray, float] | None = None  # index, footprint, liftoff
 
     @property
     def plan(self) -> FootstepPlan | None:
@@ -240,12 +258,45 @@ class WalkingController:
         width = float(np.linalg.norm((left - right)[:2]))
         return plan_footsteps(replace(self.gait, step_width=width), left[:2], right[:2])
 
-    def _adjust_footsteps(self, state: State, kin: kinematics.Kinematics) -> None:
-        """Move the next footprint, and those after it, by the sagittal DCM error of the
-        model's CoM (:meth:`GaitReferences.adjust_footsteps`)."""
-        phases = self.phases
-        xi = kin.com[0] + (kin.J_com[0] @ state.v) / self.references.omega
-        phases.plan = self.references.adjust_footsteps(phases.plan, phases.step_index, xi)
+    def _adapt_step(self, state: State, kin: kinematics.Kinematics, tau: float) -> None:
+        """Move the swing's footprint along x and retime its touchdown by the measured DCM
+        (:func:`coex_ctrl.gait.step_adaptation.adapt_step`), the part of its error against
+        the servo's beyond ``adaptation_dead_band``; the plan's footprint and its DCM
+        offset (the servo's DCM carried to the touchdown on the pendulum) are those of the
+        swing's liftoff. Not in the swing's last ``FREEZE`` before its horizontal travel
+        ends."""
+        cfg, phases, references = self.config, self.phases, self.references
+        path, index = phases.swing_path, phases.step_index
+        step = phases.plan.steps[index]
+        if self._swing is None or self._swing[0] != index:
+            self._swing = (index, step.position.copy(), state.t)
+        _, u0, t_lift = self._swing
+        if tau >= path.t_a - FREEZE:
+            return
+        omega = references.omega
+        xi = kin.com[:2] + (kin.J_com[:2] @ state.v) / omega
+        xi_ref = references.xi()
+        error = xi - xi_ref
+        size = float(np.linalg.norm(error))
+        beyond = max(0.0, 1.0 - cfg.adaptation_dead_band / size) if size > 0.0 else 0.0
+        moved = step.position[0] != u0[0]
+        if beyond == 0.0 and not moved and phases.rate == 1.0:
+            return
+        p = references.cart_zmp(tau)
+        stance = kin.pos[SOLE["left" if step.side == "right" else "right"]][:2]
+        remaining = step.t_touchdown - tau  # at the plan's rate
+        elapsed = state.t - t_lift
+        shortest = max(cfg.swing_min - elapsed, remaining / MAX_RATE)
+        bounds = StepBounds(cfg.max_step, shortest, max(cfg.swing_max - elapsed, shortest))
+        offset = p + (xi_ref - p) * np.exp(omega * remaining) - u0
+        answer = adapt_step(
+            xi_ref + beyond * error, p, stance, u0, remaining, offset, omega, bounds
+        )
+        dx = answer.footprint[0] - step.position[0]
+        if abs(dx) > 1e-5:
+            phases.plan = shift_steps(phases.plan, index, np.array([dx, 0.0]))
+            path.retarget(tau, answer.footprint)
+        phases.rate = remaining / answer.remaining
 
     def _support(self, tau: float) -> Support:
         """The phase machine's soles and the swing reference at plan time ``tau``."""
@@ -258,7 +309,7 @@ class WalkingController:
         }
         swing = None
         if swinging is not None:
-            swing = phases.swing_path(tau)
+            swing = phases.swing_target(tau)
         return Support(swinging, released, swing)
 
     def _wrench_reference(self, share: float | None) -> np.ndarray | None:
@@ -286,12 +337,15 @@ class WalkingController:
         if self.phases is None:
             self._start(kin)
         phases, references = self.phases, self.references
-        adjust = (
-            (lambda: self._adjust_footsteps(state, kin))
-            if cfg.step_adjustment_limit > 0.0
-            else None
-        )
-        tau_plan = phases.update(state.t, state, kin, adjust)
+        tau_plan = phases.update(state.t, state, kin)
+        if self._swing is not None and phases.step_index > self._swing[0]:
+            index, u0, _ = self._swing  # landed: the references follow a moved footprint
+            dx = float(phases.plan.steps[index].position[0] - u0[0])
+            if dx != 0.0:
+                references.move_footprints(phases.plan, dx)
+            self._swing = None
+        if cfg.step_adaptation and phases.swinging is not None:
+            self._adapt_step(state, kin, tau_plan)
         zmp_now = references.advance(tau_plan)
         support = self._support(tau_plan)
         gait_time = time.perf_counter() - t1
@@ -342,6 +396,10 @@ class WalkingController:
             "step_length": self.gait.step_length,
             "landing_error": phases.landing_error,
             "plan_offset": references.plan_offset,
+            "plan_rate": phases.rate,
+            "dcm_error": kin.com[:2]
+            + (kin.J_com[:2] @ state.v) / references.omega
+            - references.xi(),
             "solve_time": result.timings["solve"],
             "kinematics_time": t1 - t0,
             "gait_time": gait_time,

@@ -18,6 +18,12 @@ Double support, left support, right support, on a footstep plan run in *plan tim
   after waiting at most ``max_delay`` (late touchdown: the plan waits, the swing target
   held at its planned-time value, just below the ground, still moving down at
   ``landing_speed``; a contact then counts wherever it is).
+- **A retimed touchdown.** The step adaptation sets :attr:`PhaseMachine.rate`, how fast
+  plan time runs through the rest of a swing (above 1 the touchdown comes earlier, below
+  later); everything planned in plan time (the ZMP, the CoM, the swing path) keeps its
+  shape and is run faster or slower, and the swing's velocity and acceleration targets
+  are scaled to the clock (:meth:`PhaseMachine.swing_target`). The rate is back to 1 at
+  the touchdown.
 - **A lost stance sole.** A planned stance sole that its sensor sees off the ground for
   ``sensor_ticks`` ticks is released, brought back down level and taken back when it
   touches again; it keeps its horizontal place meanwhile
@@ -28,14 +34,13 @@ Frames: world (z up, x forward); positions m, times s.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 
 from coex_ctrl.contacts import FlatFootContact
 from coex_ctrl.gait import FootstepPlan, swing_trajectory
-from coex_ctrl.gait.swing import SwingSample
+from coex_ctrl.gait.swing import SwingSample, SwingTrajectory
 from coex_ctrl.interface import State
 from coex_ctrl.kinematics import Kinematics
 
@@ -61,7 +66,7 @@ class PhaseTiming(Protocol):
 
 def swing_path(
     config: PhaseTiming, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float
-) -> Callable[[float], SwingSample]:
+) -> SwingTrajectory:
     """The swing from ``p0`` at ``t0`` to the footprint ``p1`` at ``t1`` (world, m; plan
     times, s): :func:`coex_ctrl.gait.swing_trajectory` with the configuration's clearance
     and landing."""
@@ -75,14 +80,15 @@ class PhaseMachine:
     """Contacts and swing of a walk on ``plan``.
 
     Args:
-        plan: the footstep plan (world, m and s); replaced by :meth:`update`'s
-            ``before_liftoff`` when the plan is adjusted.
+        plan: the footstep plan (world, m and s); the step adaptation replaces it when
+            it moves a footprint.
         contacts: the two soles' contacts, keyed by sole frame; the machine ramps them.
         ground: height of the floor under the initial soles, m.
         config: the walking configuration (:class:`PhaseTiming`'s fields).
 
     Attributes:
         delay: how far plan time lags the clock, s.
+        rate: plan time's rate against the clock in this swing (module docstring).
         tau: the plan time of the last :meth:`update`, s.
         step_index: the next step to take (or the one swinging).
         swinging: the side in the air, or None.
@@ -103,10 +109,12 @@ class PhaseMachine:
         self.ground = ground
         self.config = config
         self.delay = 0.0
+        self.waiting_since: float | None = None  # the clock when a late touchdown's wait began
+        self.rate = 1.0
         self.tau = -np.inf
         self.step_index = 0
         self.swinging: str | None = None
-        self.swing_path: Callable | None = None
+        self.swing_path: SwingTrajectory | None = None
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
         self.landed: dict[int, np.ndarray] = {}
         self.landing_error = np.nan
@@ -116,14 +124,10 @@ class PhaseMachine:
         t: float,
         state: State,
         kin: Kinematics,
-        before_liftoff: Callable[[], None] | None = None,
     ) -> float:
-        """Switch contacts and swing at time ``t`` (s); returns the plan time.
-
-        ``before_liftoff`` is called when a sole is about to swing, before its path is
-        made; it may replace :attr:`plan` (the DCM step adjustment).
-        """
+        """Switch contacts and swing at time ``t`` (s); returns the plan time."""
         cfg = self.config
+        self.delay += (1.0 - self.rate) * cfg.dt
         tau = t - self.delay
         steps = self.plan.steps
         if self.swinging is None and self.step_index < len(steps):
@@ -133,9 +137,6 @@ class PhaseMachine:
             if tau >= t_lift - cfg.ramp_time:
                 contact.ramp_to(0.0, state.feet[SOLE[step.side]].wrench[2])
             if contact.weight == 0.0 and tau >= t_lift:
-                if before_liftoff is not None:
-                    before_liftoff()
-                    step = self.plan.steps[self.step_index]
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
                 p1 = np.array([*step.position, self.ground])
@@ -145,8 +146,11 @@ class PhaseMachine:
             sole = SOLE[step.side]
             half = tau >= 0.5 * (step.t_liftoff + step.t_touchdown)
             late = tau >= step.t_touchdown
-            waited = t - (step.t_touchdown + self.delay)
+            if late and self.waiting_since is None:
+                self.waiting_since = t
+            waited = 0.0 if self.waiting_since is None else t - self.waiting_since
             if late and not state.feet[sole].contact and waited < cfg.max_delay - 1e-12:
+                self.rate = 1.0
                 self.delay += cfg.dt  # the plan waits for the foot
                 tau = t - self.delay
             near = np.linalg.norm(kin.pos[sole][:2] - step.position) <= cfg.touchdown_radius
@@ -157,12 +161,20 @@ class PhaseMachine:
                 self.landing_error = float(np.linalg.norm(kin.pos[sole][:2] - step.position))
                 self.swinging = None
                 self.swing_path = None
+                self.rate = 1.0
+                self.waiting_since = None
                 self.step_index += 1
         self.tau = tau
         self._follow_sensors(state)
         for c in self.contacts.values():
             c.advance(cfg.dt)
         return tau
+
+    def swing_target(self, tau: float) -> SwingSample:
+        """The swing path at plan time ``tau``: position (m), and velocity (m/s) and
+        acceleration (m/s²) on the clock, at :attr:`rate`."""
+        pos, vel, acc = self.swing_path(tau)
+        return pos, self.rate * vel, self.rate**2 * acc
 
     def lifting(self, sole: str) -> bool:
         """The sole is being released for its planned liftoff and not yet swinging (its

@@ -12,14 +12,11 @@ CoM height, and the DCM step adjustment.
   (``momentum_offset``; :mod:`coex_ctrl.walking.planned_momentum`), at a height that comes down
   by ``com_dip`` in each double support (:func:`coex_ctrl.gait.com_height`), which keeps
   both knees bent through long steps (docs/experiments/003-bent-knees-com-dip.md).
-- **DCM step adjustment** (``step_adjustment_limit`` > 0; off by default,
-  docs/experiments/006-dcm-step-adjustment.md). The divergent component of motion
-  ``ξ = c + ċ / ω`` moves away from the ZMP as ``ξ̇ = ω (ξ - p)``: an error
-  ``e = ξ - ξ_ref`` against the servo's CoM at liftoff grows to ``e exp(ω T)`` by the
-  touchdown a swing of ``T`` later, and the footprint moved by that much along x puts the
-  next support under the DCM the robot really has (the capture point of Pratt et al.
-  2006; step location adjustment as in Griffin et al. 2017). The later footprints move
-  too, keeping the step length from the moved one, and the ZMP reference follows.
+- **Moved footprints.** When the step adaptation moves a footprint along x
+  (:mod:`coex_ctrl.gait.step_adaptation`), the footprints after it move with it, keeping
+  the step length, and at its touchdown the ZMP reference follows them and the servo's
+  CoM is moved by as much: the reference walk goes on from the new footprint as it would
+  have from the old one.
 
 Frames: world (z up, x forward); positions m, times s (plan time).
 """
@@ -31,7 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
-from coex_ctrl.gait import FootstepPlan, PreviewController, com_height, shift_steps, zmp_reference
+from coex_ctrl.gait import FootstepPlan, PreviewController, com_height, zmp_reference
 from coex_ctrl.kinematics import Kinematics
 
 __all__ = ["GaitReferences", "ReferenceConfig"]
@@ -43,7 +40,6 @@ class ReferenceConfig(Protocol):
     zmp_inset: float
     com_dip: float
     preview_time: float
-    step_adjustment_limit: float
     dt: float
 
 
@@ -73,7 +69,7 @@ class GaitReferences:
         servo: (3, 2) the servo's CoM position, velocity and acceleration (x, y).
         omega: natural frequency of the linear inverted pendulum, rad/s.
         ground: height of the floor under the initial soles, m.
-        plan_offset: how far the step adjustments moved the footprints along x, m.
+        plan_offset: how far the step adaptation moved the footprints along x, m.
     """
 
     def __init__(
@@ -156,19 +152,19 @@ class GaitReferences:
             np.array([*self.servo[2], ddz]),
         )
 
-    def adjust_footsteps(self, plan: FootstepPlan, step_index: int, xi: float) -> FootstepPlan:
-        """The plan with footprint ``step_index`` and those after it moved along x by the
-        grown sagittal DCM error (module docstring), bounded by ``step_adjustment_limit``.
+    def xi(self) -> np.ndarray:
+        """(2,) the servo's DCM, ``c + ċ / ω`` (x, y), m."""
+        return self.servo[0] + self.servo[1] / self.omega
 
-        Args:
-            xi: the measured DCM along x, ``c_x + ċ_x / ω``, m.
-        """
-        step = plan.steps[step_index]
-        xi_ref = self.servo[0, 0] + self.servo[1, 0] / self.omega
-        growth = np.exp(self.omega * (step.t_touchdown - step.t_liftoff))
-        limit = self.config.step_adjustment_limit
-        shift = float(np.clip(growth * (xi - xi_ref), -limit, limit))
-        plan = shift_steps(plan, step_index, np.array([shift, 0.0]))
+    def cart_zmp(self, tau: float) -> np.ndarray:
+        """(2,) what the servo tracks at plan time ``tau``: the ZMP reference plus the
+        planned momentum's shift, m (the CMP of the planned walk)."""
+        return self.cart_table[min(round(tau / self.config.dt), len(self.cart_table) - 1)]
+
+    def move_footprints(self, plan: FootstepPlan, dx: float) -> None:
+        """Follow ``plan``, whose footprints from the one just landed on were moved by
+        ``dx`` along x (m): the ZMP reference made from it, the servo's CoM moved by
+        ``dx`` (module docstring)."""
         self.zmp_table = self._zmp_reference(plan)
-        self.plan_offset += shift
-        return plan
+        self.servo[0, 0] += dx
+        self.plan_offset += dx
