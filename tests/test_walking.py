@@ -115,8 +115,9 @@ def test_rerun_log_shows_push_zmp_and_phase(first_steps, tmp_path) -> None:
 
 def test_moved_footprints_move_the_zmp_reference_and_the_servo() -> None:
     """A footprint moved by dx along x, and those after it: the ZMP reference from its
-    touchdown on follows them (dx in single support on it, y unchanged), before it nothing
-    changes; the servo's CoM moves by dx; plan_offset adds the moves up."""
+    touchdown on follows them (dx in single support on it, y unchanged; filled as the
+    servo comes to preview it), before it nothing changes; the servo's CoM moves by dx;
+    plan_offset adds the moves up."""
     from coex_ctrl import kinematics
     from coex_ctrl.gait import shift_steps
 
@@ -134,7 +135,14 @@ def test_moved_footprints_move_the_zmp_reference_and_the_servo() -> None:
     assert references.plan_offset == pytest.approx(0.03)
     assert references.servo[0] == pytest.approx(servo[0] + [0.03, 0.0])
     i = round(before.steps[3].t_liftoff / config.dt)  # single support on footprint 2
+    for k in range(i + 1):
+        references.advance(k * config.dt)
     assert references.zmp_table[i] == pytest.approx(table[i] + [0.03, 0.0])
+    n = references.preview.G_p.size
+    assert references.cart_table[i + n] == pytest.approx(
+        references.zmp_table[i + n]
+        + controller.momentum.zmp_offset(moved, [(i + n) * config.dt])[0]
+    )
     touchdown = round(before.steps[2].t_touchdown / config.dt)
     assert np.array_equal(references.zmp_table[:touchdown], table[:touchdown])
 

@@ -75,7 +75,7 @@ class WalkingConfig:
             measured DCM (:mod:`coex_ctrl.gait.step_adaptation`; off: the plan's).
         adaptation_dead_band: the DCM error, against the servo's, that the adaptation
             leaves to the feedback law, m: it answers only the part beyond
-            (docs/experiments/038-step-adaptation.md).
+            (docs/experiments/039-step-adaptation.md).
         max_step: the farthest a footprint may land from the stance sole along x, m.
         swing_min, swing_max: the shortest and longest swing, liftoff to touchdown, s.
         kp_swing, kd_swing: swing-sole position and orientation task, 1/s², 1/s: stiff

@@ -33,6 +33,8 @@ from coex_ctrl.kinematics import Kinematics
 
 __all__ = ["GaitReferences", "ReferenceConfig"]
 
+FILL = 500  # rows of the ZMP tables filled at once after the footprints moved
+
 
 class ReferenceConfig(Protocol):
     """What the references read of the walking configuration (m, s)."""
@@ -98,6 +100,7 @@ class GaitReferences:
         self.servo[0] = kin.com[:2]
         self.servo_error = np.zeros(2)
         self.plan_offset = 0.0
+        self._k = 0  # the table row of the last advance
 
     def _zmp_reference(self, plan: FootstepPlan) -> np.ndarray:
         """(N, 2) ZMP reference of ``plan``, m, its sideways part pulled ``zmp_inset``
@@ -105,13 +108,24 @@ class GaitReferences:
         :attr:`cart_table` with it."""
         cfg = self.config
         n = round((plan.duration + cfg.preview_time) / cfg.dt) + 2
-        table = zmp_reference(plan, np.arange(n) * cfg.dt)
+        self.zmp_table, self.cart_table = np.empty((n, 2)), np.empty((n, 2))
+        self._fill(plan, 0, n)
+        return self.zmp_table
+
+    def _fill(self, plan: FootstepPlan, start: int, stop: int) -> None:
+        """Rows ``start`` to ``stop`` of :attr:`zmp_table` and :attr:`cart_table` from
+        ``plan``; the rows after ``stop`` are to be filled from it later
+        (:meth:`advance`)."""
+        cfg = self.config
+        times = np.arange(start, stop) * cfg.dt
+        table = zmp_reference(plan, times)
         inset = 1.0 - cfg.zmp_inset / self.half_width
         table[:, 1] = self.y_mid + inset * (table[:, 1] - self.y_mid)
-        self.cart_table = table
+        self.zmp_table[start:stop] = table
         if self.momentum_offset is not None:
-            self.cart_table = table + self.momentum_offset(plan, np.arange(n) * cfg.dt)
-        return table
+            table = table + self.momentum_offset(plan, times)
+        self.cart_table[start:stop] = table
+        self._plan, self._filled = plan, stop
 
     def advance(self, tau: float) -> np.ndarray:
         """One step of the preview servo at plan time ``tau``; returns the (2,) ZMP
@@ -119,6 +133,9 @@ class GaitReferences:
         k = min(round(tau / self.config.dt), len(self.zmp_table) - 1)
         p = self.preview
         n = p.G_p.size
+        if k + 1 + n > self._filled < len(self.zmp_table):
+            self._fill(self._plan, self._filled, min(self._filled + FILL, len(self.zmp_table)))
+        self._k = k
         window = self.cart_table[k + 1 : k + 1 + n]
         if len(window) < n:
             window = np.vstack([window, np.repeat(self.cart_table[-1:], n - len(window), 0)])
@@ -164,7 +181,10 @@ class GaitReferences:
     def move_footprints(self, plan: FootstepPlan, dx: float) -> None:
         """Follow ``plan``, whose footprints from the one just landed on were moved by
         ``dx`` along x (m): the ZMP reference made from it, the servo's CoM moved by
-        ``dx`` (module docstring)."""
-        self.zmp_table = self._zmp_reference(plan)
+        ``dx`` (module docstring). The tables are filled from the tick on as far as the
+        servo previews, the rest as it comes into view, so that a tick does not fill them
+        all."""
+        k = self._k
+        self._fill(plan, k, min(k + 1 + self.preview.G_p.size + FILL, len(self.zmp_table)))
         self.servo[0, 0] += dx
         self.plan_offset += dx
