@@ -67,6 +67,7 @@ BAD = {
     ),
     "gain out of range": ("[gains]\nkp_com = -1.0\n", "gains.kp_com"),
     "gain under its old key": ("[controller]\nkp_com = 90.0\n", "now gains.kp_com"),
+    "swing bounds crossed": ("[gait]\nswing_min = 0.4\nswing_max = 0.3\n", "gait.swing_max"),
     "removed step adjustment": (
         "[gait]\nstep_adjustment_limit = 0.05\n",
         "gait.step_adjustment_limit was removed: the DCM step adjustment gave way",
