@@ -198,7 +198,7 @@ RENAMED = {
 REMOVED = {
     **{
         k: "the DCM step adjustment gave way to the step adaptation, gait.step_adaptation"
-        " (docs/experiments/038-step-adaptation.md)"
+        " (docs/experiments/039-step-adaptation.md)"
         for k in ("gait.step_adjustment", "gait.step_adjustment_limit")
     },
     "gait.horizontal_end": "the swing's horizontal path is always the quintic"
