@@ -6,6 +6,13 @@ the end (or when it fell), the largest landing error, the paper's three scores, 
 failures and skipped levels; after the table, a summary per scenario and controller (runs
 that walk, the largest landing error, the mean of each score) and the campaigns' wall
 times. Runs that only one folder has are listed as such. Nothing is re-run.
+
+Two push-threshold campaigns (``analysis = "push_threshold"``, :mod:`sim.threshold`) are
+compared search by search instead: each cell's largest survived impulse and its DCM jump
+over the half-foot size, before and after, and the gain; then per controller the cells
+that gained, held or lost and the weakest cell; and per wearer, pulse, phase and
+direction the best controller's ratio and the weakest controller's, the two figures a
+stepping target is stated in.
 """
 
 from __future__ import annotations
@@ -15,8 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from sim.campaign import load_results
+from sim.threshold import ThresholdSpec
+from sim.threshold import results as threshold_results
 
-__all__ = ["SCORES", "compare_campaigns"]
+__all__ = ["SCORES", "compare_campaigns", "compare_thresholds"]
 
 SCORES = (
     ("zmp_x_p2p", "x_ZMP p2p m"),
@@ -70,6 +79,8 @@ def compare_campaigns(before: str | Path, after: str | Path) -> str:
         ValueError: the folders have no run in common.
     """
     (index_a, rows_a), (index_b, rows_b) = load_results(before), load_results(after)
+    if index_a.get("threshold") and index_b.get("threshold"):
+        return compare_thresholds(before, after)
     a = {_label(m["task"]): m for m in rows_a}
     b = {_label(m["task"]): m for m in rows_b}
     common = [k for k in a if k in b]
@@ -115,6 +126,89 @@ def compare_campaigns(before: str | Path, after: str | Path) -> str:
             )
         joined = [f"{x} → {y}" for x, y in zip(*cells, strict=True)]
         lines.append(f"| {scenario} | {controller} | " + " | ".join(joined) + " |")
+    lines += [
+        "",
+        f"Wall time of the last invocation: before {_wall(index_a)}; after {_wall(index_b)}.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+CELL = ("scenario", "wearer", "controller", "seed", "pulse", "phase", "direction")
+
+
+def _searches(out: str | Path) -> tuple[dict, dict[tuple, dict]]:
+    """A threshold campaign's index and its finished searches keyed by :data:`CELL`."""
+    index, rows = load_results(out)
+    if not index.get("threshold"):
+        raise ValueError(f"{out}: not a push-threshold campaign (no [threshold] table)")
+    found = threshold_results(ThresholdSpec(**index["threshold"]), rows)
+    return index, {tuple(r.get(k) for k in CELL): r for r in found}
+
+
+def _threshold(r: dict) -> str:
+    mark = "" if r["bounded"] else "≥ "
+    return f"{mark}{r['impulse']:.1f} ({r['dcm_over_half_foot']:.2f})"
+
+
+def compare_thresholds(before: str | Path, after: str | Path) -> str:
+    """The Markdown comparison of two push-threshold campaign folders (module docstring).
+
+    Raises:
+        FileNotFoundError: a folder has no ``campaign.json``.
+        ValueError: a folder is not a threshold campaign, or they share no finished search.
+    """
+    (index_a, a), (index_b, b) = _searches(before), _searches(after)
+    common = [k for k in a if k in b]
+    if not common:
+        raise ValueError(f"{before} and {after} have no finished search in common")
+    lines = [
+        f"# {Path(before).name} against {Path(after).name}",
+        "",
+        f"{len(common)} searches in both; before: `{before}`, after: `{after}`. Each cell: the "
+        "largest survived impulse, N s (the DCM jump over the half-foot size); ≥: never fell.",
+        "",
+        "| scenario | wearer | controller | seed | pulse s | phase | direction | before | after "
+        "| gain N s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key in common:
+        gain = b[key]["impulse"] - a[key]["impulse"]
+        labels = " | ".join(str(v).upper() if n == "controller" else f"{v}" for n, v in
+                            zip(CELL, key, strict=True))  # fmt: skip
+        lines.append(f"| {labels} | {_threshold(a[key])} | {_threshold(b[key])} | {gain:+.1f} |")
+    lines += [
+        "",
+        "## Per controller",
+        "",
+        "| controller | cells gained / held / lost | mean gain N s "
+        "| weakest cell, before → after (DCM / half foot) |",
+        "|---|---|---|---|",
+    ]
+    for controller in dict.fromkeys(k[2] for k in common):
+        keys = [k for k in common if k[2] == controller]
+        gains = np.array([b[k]["impulse"] - a[k]["impulse"] for k in keys])
+        weakest = [min(side[k]["dcm_over_half_foot"] for k in keys) for side in (a, b)]
+        lines.append(
+            f"| {controller.upper()} | {(gains > 0).sum()} / {(gains == 0).sum()} / "
+            f"{(gains < 0).sum()} | {gains.mean():+.1f} | {weakest[0]:.2f} → {weakest[1]:.2f} |"
+        )
+    lines += [
+        "",
+        "## Per cell, over the controllers",
+        "",
+        "| scenario | wearer | seed | pulse s | phase | direction "
+        "| best controller, before → after | weakest controller, before → after |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    cells: dict[tuple, list[tuple]] = {}
+    for key in common:
+        cells.setdefault(key[:2] + key[3:], []).append(key)
+    for cell, keys in cells.items():
+        ratios = [[side[k]["dcm_over_half_foot"] for k in keys] for side in (a, b)]
+        best = " → ".join(f"{max(r):.2f}" for r in ratios)
+        worst = " → ".join(f"{min(r):.2f}" for r in ratios)
+        lines.append("| " + " | ".join(str(v) for v in cell) + f" | {best} | {worst} |")
     lines += [
         "",
         f"Wall time of the last invocation: before {_wall(index_a)}; after {_wall(index_b)}.",
