@@ -21,6 +21,7 @@ from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import WalkingConfig, WalkingController
 from coex_ctrl.wearer import Wearer, custom_wearer, nominal_wearer, study_wearer
+from sim.faults import fault_metrics
 from sim.log import write_rrd
 from sim.metrics import compute_metrics, identification_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
@@ -140,6 +141,7 @@ def run_config(scenario: Scenario) -> RunConfig:
         record_rate_hz=scenario.log.rate_hz,
         fall_height=scenario.fall_height,
         sensors=SensorConfig(**asdict(scenario.sensors)),
+        faults=scenario.all_faults(),
     )
 
 
@@ -166,6 +168,9 @@ def simulate_scenario(
         "wall_time_s": result.wall_time,
     }
     metrics = compute_metrics(result.trace, result.outcome, info)
+    if scenario.faults:
+        dt = 1.0 / scenario.control.rate_hz
+        metrics["faults"] = fault_metrics(scenario.all_faults(), result.fault_ticks, dt)
     if scenario.controller.model_wearer == "estimated" and len(result.trace):
         metrics["identification"] = identification_metrics(
             result.trace, world.robot.total_mass, tuple(scenario.uncertainty.upper_body_shift)

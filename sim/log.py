@@ -34,6 +34,7 @@ Entity tree::
     plots/torso/pitch_rate           Scalars, rad/s
     plots/tau/<joint>/{tau,tau_cmd}  Scalars: applied and commanded torque, N m
     plots/foot_force/<site>          Scalars: normal (world z) force on the foot, N
+    plots/faults/<k>_<name>          Scalars: 1 where fault k of the run acted, else 0
     plots/diagnostics/<name>         Scalars, for an (N,) diagnostic
     plots/diagnostics/<name>/<j>     Scalars, column j of an (N, k) diagnostic (trailing
                                      dimensions flattened in C order)
@@ -344,6 +345,10 @@ def _log_series(
         series(f"{entity}/tau_cmd", trace.tau_cmd[idx, j], f"{joint} cmd", _light(colors[j]))
     for f, site in enumerate(FOOT_SITES):
         series(f"plots/foot_force/{site}", force[:, f, 2], f"{site} normal", _palette(2)[f])
+    palette = _palette(len(trace.fault_names))
+    for k, name in enumerate(trace.fault_names):
+        entity = f"plots/faults/{k}_{_entity_name(name, 'fault')}"
+        series(entity, trace.faults[idx, k], name, palette[k])
     for name, data in diagnostics.items():
         entity = f"plots/diagnostics/{_entity_name(name, 'unnamed')}"
         if data.ndim == 1:
@@ -441,6 +446,8 @@ def _blueprint(trace: Trace) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="plots/com", name="CoM (m)"),
         rrb.TimeSeriesView(origin="plots/torso", name="Torso pitch rate (rad/s)"),
     ]
+    if trace.fault_names:
+        plots.append(rrb.TimeSeriesView(origin="plots/faults", name="Faults acting"))
     if trace.diagnostics:
         plots.append(
             rrb.Tabs(

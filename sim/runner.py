@@ -3,7 +3,9 @@
 Every control tick (1 kHz by default): the sensors build a ``State``; the controller returns
 a ``Command``; its torques go to the motors, which saturate them at their ``ctrlrange``
 exactly as MuJoCo's motors do; the physics advances ``1 / rate`` seconds (one or more
-MuJoCo steps, torques held), the pushes applied at every step. A sample is recorded every
+MuJoCo steps, torques held), the pushes applied at every step. The faults
+(:mod:`sim.faults`) act on the sensors' readings, the motors' limits and the command's
+arrival, tick by tick. A sample is recorded every
 ``1 / record_rate`` seconds; the touchdowns are logged every tick (:mod:`sim.touchdowns`).
 The run stops at the requested duration, at a fall (the pelvis below a height, or any geom
 other than a foot touching the floor), or when the controller raises or returns an invalid
@@ -23,6 +25,7 @@ import numpy as np
 
 from coex_ctrl.interface import Command, Controller, State
 from sim.disturbances import Push, PushSchedule
+from sim.faults import Fault, FaultInjector
 from sim.metrics import RunOutcome
 from sim.sensors import SensorConfig, Sensors
 from sim.touchdowns import TouchdownLog
@@ -44,7 +47,9 @@ class RunConfig:
             the control period.
         record_rate_hz: trace samples per second; must divide the control rate.
         fall_height: the run counts as a fall when the pelvis origin drops below this, m.
-        sensors: sensor options (noise, delay, contact threshold).
+        sensors: sensor options (noise, delay, contact threshold; its seed also draws
+            the faults' ticks).
+        faults: the faults injected (:mod:`sim.faults`), targets already checked.
     """
 
     duration: float = 10.0
@@ -52,6 +57,7 @@ class RunConfig:
     record_rate_hz: float = 100.0
     fall_height: float = 0.5
     sensors: SensorConfig = field(default_factory=SensorConfig)
+    faults: tuple[Fault, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -63,12 +69,14 @@ class RunResult:
         timings: where it went, s in all: "sensors" (the state read from MuJoCo),
             "controller" (its ``step``), "simulation" (torques applied, pushes, ``mj_step``,
             the fall check) and "recording" (the trace's samples).
+        fault_ticks: (K,) the ticks each of the config's faults acted on.
     """
 
     trace: Trace
     outcome: RunOutcome
     wall_time: float
     timings: dict[str, float] = field(default_factory=dict)
+    fault_ticks: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
 def _ratio(numerator: float, denominator: float, what: str) -> int:
@@ -93,6 +101,8 @@ class _Loop:
             config.control_rate_hz, config.record_rate_hz, "control rate / record rate"
         )
         self.sensors = Sensors(m, world.foot_geoms, world.sole_sites, config.sensors)
+        self.faults = FaultInjector(config.faults, m, list(world.foot_geoms), config.sensors.seed)
+        self._previous: np.ndarray | None = None  # the last tick's command, motor order
         self.pushes = PushSchedule(m, list(pushes))
         self.push_force = np.zeros(3)
         # Motor order -> joint order: ctrl[a] drives joint dof_of[a] - 6 of the controller.
@@ -108,7 +118,11 @@ class _Loop:
         ]
         self.joint_names = [joint_names[list(self.joint_of_actuator).index(k)] for k in range(m.nu)]
         self.recorder = Recorder(
-            config.record_rate_hz, self.joint_names, world.body_names, world.foot_half_size
+            config.record_rate_hz,
+            self.joint_names,
+            world.body_names,
+            world.foot_half_size,
+            [f.name for f in config.faults],
         )
         self.touchdowns = TouchdownLog(len(FOOT_SITES))
         self._sole_sites = [world.sole_sites[f] for f in FOOT_SITES]
@@ -130,7 +144,8 @@ class _Loop:
         )
 
     def apply(self, command: Command) -> tuple[np.ndarray, np.ndarray]:
-        """Send the command to the motors; returns (commanded, applied) torques in joint order."""
+        """Send the command to the motors (the previous one if this tick overruns, within
+        the faults' torque limits); returns (commanded, applied) torques in joint order."""
         tau_cmd = np.asarray(command.tau, dtype=float)
         if tau_cmd.shape != (self.m.nu,) or not np.all(np.isfinite(tau_cmd)):
             raise ValueError(
@@ -138,8 +153,12 @@ class _Loop:
                 f"expected {self.m.nu} finite joint torques"
             )
         ctrl = tau_cmd[self.joint_of_actuator]
-        self.d.ctrl[:] = ctrl
-        applied = np.clip(ctrl, self.ctrl_low, self.ctrl_high)
+        previous, self._previous = self._previous, ctrl
+        if previous is not None and self.faults.late():
+            ctrl = previous
+        low, high = self.faults.limits(self.ctrl_low, self.ctrl_high)
+        applied = np.clip(ctrl, low, high)
+        self.d.ctrl[:] = ctrl if low is self.ctrl_low else applied
         tau = np.empty(self.m.nu)
         tau[self.joint_of_actuator] = applied
         return tau_cmd, tau
@@ -206,6 +225,7 @@ class _Loop:
                 push_force=self.push_force.copy(),
                 push_point=self.pushes.point(d),
                 torso_pitch_rate=float(omega_world[1]),
+                faults=self.faults.acting.astype(float),
                 diagnostics=diagnostics,
             )
         )
@@ -248,7 +268,8 @@ def run(
     mujoco.mj_forward(loop.m, loop.d)
     for k in range(n_ticks):
         t0 = clock()
-        state = loop.sensors.read(loop.d)
+        loop.faults.tick(float(loop.d.time))
+        state = loop.sensors.read(loop.d, loop.faults)
         loop.observe(state)
         t1 = clock()
         try:
@@ -287,4 +308,4 @@ def run(
         error=error,
     )
     trace = loop.recorder.trace(loop.touchdowns.events(), loop.touchdowns.recontacts)
-    return RunResult(trace, outcome, clock() - wall0, spent)
+    return RunResult(trace, outcome, clock() - wall0, spent, loop.faults.ticks.copy())

@@ -48,7 +48,8 @@ from coex_ctrl.identification import IdentificationConfig
 from coex_ctrl.walking import WalkingConfig
 from coex_ctrl.wearer import BREADTH_RANGE, HEIGHT_RANGE, MASS_RANGE, study_wearers
 from sim.disturbances import PAPER_PUSHES, Push
-from sim.world import robot_body_names
+from sim.faults import KINDS, Fault, fault_targets
+from sim.world import SOLE_SITES, robot_body_names, robot_motor_joints
 
 __all__ = [
     "Scenario",
@@ -273,6 +274,19 @@ class PushSection:
 
 
 @dataclass(frozen=True)
+class FaultSection:
+    kind: str = _f(dataclasses.MISSING, "what fails (sim.faults)", choices=KINDS)
+    target: str = _f(
+        dataclasses.MISSING, 'a sole site, a motor\'s joint or "controller" (sim.faults)'
+    )
+    start: float = _f(dataclasses.MISSING, "window start, s", 0.0, 1e4)
+    duration: float = _f(dataclasses.MISSING, "window length, s", 1e-3, 1e4)
+    severity: float = _f(
+        1.0, "the share of the window's ticks acted on (motor_weak: of the limit lost)", 0.0, 1.0
+    )
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario (see the module docstring)."""
 
@@ -294,6 +308,9 @@ class Scenario:
     stance: StanceSection = field(default_factory=StanceSection)
     uncertainty: UncertaintySection = field(default_factory=UncertaintySection)
     pushes: list[PushSection] = field(default_factory=list, metadata={"help": "extra pushes"})
+    faults: list[FaultSection] = field(
+        default_factory=list, metadata={"help": "injected faults (sim.faults)"}
+    )
 
     def all_pushes(self) -> list[Push]:
         """The schedule's pushes followed by the listed ones."""
@@ -301,6 +318,10 @@ class Scenario:
         return schedule + [
             Push(p.body, tuple(p.force), p.start, p.duration, p.edge) for p in self.pushes
         ]
+
+    def all_faults(self) -> tuple[Fault, ...]:
+        """The listed faults."""
+        return tuple(Fault(f.kind, f.target, f.start, f.duration, f.severity) for f in self.faults)
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with top-level fields changed (the CLI's --wearer, --duration...)."""
@@ -442,6 +463,13 @@ def _check_references(s: Scenario) -> None:
         if push.body not in bodies:
             raise ScenarioError(
                 f"pushes[{k}].body: unknown body {shown(push.body)}; expected one of {list(bodies)}"
+            )
+    for k, fault in enumerate(s.faults):
+        targets = fault_targets(fault.kind, SOLE_SITES, robot_motor_joints())
+        if fault.target not in targets:
+            raise ScenarioError(
+                f"faults[{k}].target: {shown(fault.target)} cannot have a {fault.kind} "
+                f"fault; expected one of {targets}"
             )
     ids = sorted(study_wearers())
     for key, value in (

@@ -20,8 +20,16 @@ from numba import njit
 
 from coex_ctrl.interface import FootSensor, State
 from coex_ctrl.spatial import cross, quat_to_rot
+from sim.faults import FaultInjector
 
-__all__ = ["ContactReading", "SensorConfig", "Sensors", "foot_contacts", "zmp_on_ground"]
+__all__ = [
+    "ContactReading",
+    "SensorConfig",
+    "Sensors",
+    "foot_contacts",
+    "measured_zmp",
+    "zmp_on_ground",
+]
 
 
 @dataclass(frozen=True)
@@ -257,8 +265,23 @@ def _read_kernel(
         )
         rows[f, 0:3], rows[f, 3:9], rows[f, 17] = force, wrench, n
         rows[f, 9:15] = wrench + noise[f] if len(noise) else wrench
+    return q, v, rows, measured_zmp(rows, sites, site_xpos, site_xmat, threshold)
+
+
+@njit(cache=True)
+def measured_zmp(
+    rows: np.ndarray,
+    sites: np.ndarray,
+    site_xpos: np.ndarray,
+    site_xmat: np.ndarray,
+    threshold: float,
+) -> np.ndarray:
+    """From the measured wrenches of :func:`_read_kernel`'s rows (columns 9-14), each
+    foot's CoP and contact flag (columns 15-16 and 18, written in place) and the ZMP of
+    the feet in contact on ``z = 0`` (world, m; NaN when none is); ``sites``: the feet's
+    sole site ids."""
     F, tau, any_contact = np.zeros(3), np.zeros(3), False
-    for f in range(n_feet):
+    for f in range(len(sites)):
         w = rows[f, 9:15].copy()
         fz = w[2]
         rows[f, 15:17], rows[f, 18] = np.nan, 0.0
@@ -279,7 +302,7 @@ def _read_kernel(
         zmp[0] = (-tau[1] + ground_z * F[0]) / F[2]
         zmp[1] = (tau[0] + ground_z * F[1]) / F[2]
         zmp[2] = ground_z
-    return q, v, rows, zmp
+    return zmp
 
 
 def zmp_on_ground(
@@ -333,8 +356,9 @@ class Sensors:
             self._last_contacts, self._rows = _readings(self.foot_geoms, self._rows), None
         return self._last_contacts
 
-    def read(self, d: mujoco.MjData) -> State:
-        """The (possibly delayed and noisy) state; ``last_contacts`` keeps the exact readings.
+    def read(self, d: mujoco.MjData, faults: FaultInjector | None = None) -> State:
+        """The (possibly delayed, noisy and faulty) state; ``last_contacts`` keeps the exact
+        readings.
 
         Per foot (``foot_geoms``' order) the :class:`FootSensor` holds the wrench of
         :func:`foot_contacts` plus the force noise (``[force; torque]`` in the sole site's
@@ -343,7 +367,10 @@ class Sensors:
         feet in contact, world coordinates on ``z = 0``, NaN when none is. All contact forces
         are read in one compiled call (:func:`_read_kernel`); with pyramidal friction cones
         (``<option cone="pyramidal"/>``) each contact's force is first decoded by
-        ``mj_contactForce``, slower but the same readings.
+        ``mj_contactForce``, slower but the same readings. ``faults``' sensor faults
+        (:meth:`sim.faults.FaultInjector.sense`, its :meth:`~sim.faults.FaultInjector.tick`
+        drawn for this tick) act on the noisy readings before the delay; a changed wrench
+        makes its CoP, its contact flag and the ZMP again.
         """
         cfg, rng, n_feet = self.config, self._rng, len(self.foot_geoms)
         # The noise is drawn in this order: joint angles, velocities, foot by foot.
@@ -360,6 +387,9 @@ class Sensors:
             q[7:] += noise_q
         if noise_v is not None:
             v += noise_v
+        if faults is not None and faults.sense(q, v, rows[:, _MEASURED]):
+            sites = self._feet[1 : 1 + n_feet]
+            zmp = measured_zmp(rows, sites, d.site_xpos, d.site_xmat, cfg.contact_threshold)
         self._rows = rows
         flags = rows[:, _CONTACT].tolist()
         feet = {

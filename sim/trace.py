@@ -41,6 +41,7 @@ class Sample:
     push_force: np.ndarray
     push_point: np.ndarray
     torso_pitch_rate: float
+    faults: np.ndarray
     diagnostics: dict[str, float | np.ndarray]
 
 
@@ -70,6 +71,8 @@ class Trace:
             it acts (the pushed body's CoM), m.
         torso_pitch_rate: (N,) pitch rate of the pelvis/torso, the world y component of
             its angular velocity, rad/s.
+        faults: (N, K) 1.0 where a fault of the run acted on the sample's tick, else 0.0
+            (:mod:`sim.faults`); fault_names: (K,) their names, ``"<kind> <target>"``.
         diagnostics: name -> (N,) or (N, k) numeric series the controller published.
         foot_half_size: (2,) half length and half width of the sole rectangle, m.
         touchdowns: (K, 5) every touchdown of the run, seen at the control rate
@@ -100,6 +103,8 @@ class Trace:
     push_force: np.ndarray
     push_point: np.ndarray
     torso_pitch_rate: np.ndarray
+    faults: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    fault_names: list[str] = field(default_factory=list)
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     foot_half_size: np.ndarray = field(default_factory=lambda: np.array([0.125, 0.07]))
     touchdowns: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
@@ -121,8 +126,10 @@ class Recorder:
         joint_names: list[str],
         body_names: list[str],
         foot_half_size: np.ndarray,
+        fault_names: list[str] | None = None,
     ) -> None:
         self.rate_hz = rate_hz
+        self.fault_names = list(fault_names or [])
         self.joint_names = list(joint_names)
         self.body_names = list(body_names)
         self.foot_half_size = np.asarray(foot_half_size, dtype=float)
@@ -139,6 +146,7 @@ class Recorder:
         ``touchdowns`` and ``recontacts``: the run's (:class:`sim.touchdowns.TouchdownLog`)."""
         s = self._samples
         arrays = {name: np.array([getattr(x, name) for x in s]) for name in _ARRAY_FIELDS}
+        arrays["faults"] = arrays["faults"].reshape(len(s), len(self.fault_names))
         keys: dict[str, tuple[int, ...]] = {}
         for x in s:
             for key, value in x.diagnostics.items():
@@ -154,6 +162,7 @@ class Recorder:
             rate_hz=self.rate_hz,
             joint_names=self.joint_names,
             body_names=self.body_names,
+            fault_names=self.fault_names,
             diagnostics=diagnostics,
             foot_half_size=self.foot_half_size,
             touchdowns=np.zeros((0, 5)) if touchdowns is None else touchdowns,

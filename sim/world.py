@@ -30,6 +30,7 @@ __all__ = [
     "WorldConfig",
     "build_world",
     "robot_body_names",
+    "robot_motor_joints",
     "standing_pose",
 ]
 
@@ -145,13 +146,27 @@ def build_world(
 
 
 @functools.cache
+@functools.cache
+def _nominal_world() -> mujoco.MjModel:
+    return coupled_spec(nominal_wearer(), SCENE_XML).compile()
+
+
 def robot_body_names() -> tuple[str, ...]:
     """The bodies of the simulated exo and wearer, which a push may name: the same for
     every wearer (the wearer's segments are welded to the same exo links whatever their
     size), MuJoCo's world body left out."""
-    model = coupled_spec(nominal_wearer(), SCENE_XML).compile()
+    model = _nominal_world()
     names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody))
     return tuple(name for name in names if name != "world")
+
+
+def robot_motor_joints() -> tuple[str, ...]:
+    """The joints the motors drive, which a joint fault may name (every wearer's), in
+    the motors' order."""
+    m = _nominal_world()
+    return tuple(
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, m.actuator_trnid[a, 0]) for a in range(m.nu)
+    )
 
 
 def standing_pose(robot: RobotModel, knee: float = 0.10) -> np.ndarray:
