@@ -4,17 +4,22 @@ its severity gives; the run records when each acted."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
 
 from coex_ctrl.interface import Command, State
 from coex_ctrl.wearer import study_wearer
+from sim.experiment import simulate_scenario
 from sim.faults import Fault, FaultInjector
 from sim.runner import RunConfig, run
-from sim.scenario import ScenarioError, parse_scenario
+from sim.scenario import ScenarioError, load_scenario, parse_scenario
 from sim.sensors import SensorConfig, Sensors
 from sim.world import build_world, robot_motor_joints, standing_pose
+
+WALK = Path(__file__).resolve().parent.parent / "scenarios" / "walk.toml"
 
 
 @pytest.fixture(scope="module")
@@ -174,3 +179,49 @@ def test_weak_motors_and_overrunning_ticks(settled) -> None:
     assert trace.fault_names == [f.name for f in faults]
     np.testing.assert_array_equal(trace.faults[:, 2], late.astype(float))
     assert list(result.fault_ticks) == [200, 200, 50]
+
+
+# In the first step's single support of scenarios/walk.toml (the left sole swings from
+# 3.02 to 3.35 s): what the walk rides out with no detection of its own (a dead stance
+# sensor releases the stance sole, a limp stance knee buckles it: those are the
+# controlled stop's to answer).
+RIDDEN_OUT = {
+    "the swing sole's sensor dead through its touchdown": ("ft_dropout", "l_sole", 0.5, 1.0),
+    "the stance sole's sensor frozen": ("ft_freeze", "r_sole", 0.5, 1.0),
+    "the stance knee's encoder frozen": ("encoder_freeze", "r_knee", 0.3, 1.0),
+    "the stance knee at half its torque": ("motor_weak", "r_knee", 0.3, 0.5),
+    "every command a tick late": ("tick_overrun", "controller", 0.5, 1.0),
+}
+
+
+@pytest.mark.parametrize("case", list(RIDDEN_OUT))
+def test_the_walk_rides_out_each_kind_of_fault(case: str) -> None:
+    kind, target, duration, severity = RIDDEN_OUT[case]
+    scenario = load_scenario(WALK).replace(
+        duration=5.0,
+        faults=[
+            {"kind": kind, "target": target, "start": 3.05, "duration": duration,
+             "severity": severity}
+        ],
+    )  # fmt: skip
+    result, metrics, _ = simulate_scenario(scenario)
+    assert metrics["outcome"]["error"] is None and not metrics["outcome"]["fell"]
+    (fault,) = metrics["faults"]
+    assert fault["ticks_acted"] == round(duration * 1000)  # every tick of the window
+    assert result.trace.faults[:, 0].sum() == round(duration * 100)  # the 100 Hz samples
+    assert metrics["diagnostics"]["steps_done"]["max"] >= 3  # walks on
+    assert metrics["diagnostics"]["qp_failed"]["max"] == 0
+
+
+@pytest.mark.parametrize(
+    ("kind", "target"), [("ft_dropout", "r_sole"), ("motor_weak", "r_knee")], ids=str
+)
+def test_faults_the_walk_does_not_ride_out_never_raise(kind: str, target: str) -> None:
+    """A dead stance sensor, a limp stance knee: the run ends as a fall or a walk, never
+    in a controller exception."""
+    fault = {"kind": kind, "target": target, "start": 3.05, "duration": 0.3}
+    result, metrics, _ = simulate_scenario(
+        load_scenario(WALK).replace(duration=4.5, faults=[fault])
+    )
+    assert metrics["outcome"]["error"] is None
+    assert metrics["faults"][0]["ticks_acted"] > 0
