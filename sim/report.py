@@ -383,7 +383,14 @@ def _threshold_section(index: dict, rows: list[dict], figures: Path) -> list[str
     lines = [
         "## Push thresholds",
         "",
-        f"Bisection on the force of a pelvis push, {spec.iterations} runs per search, bracket "
+        f"Bisection on the force of a pelvis push, {spec.iterations} forces per search"
+        + (
+            f" of {spec.runs_per_force} runs each, their pulses {spec.jitter * 1e3:g} ms apart"
+            " (a force survived when every run survives)"
+            if spec.runs_per_force > 1
+            else ""
+        )
+        + ", bracket "
         f"0 to {spec.force_max:g} N (resolution {spec.force_max / 2**spec.iterations:.1f} N), "
         f"the phases of step {spec.step}, {spec.after:g} s simulated after the pulse. "
         "Impulse: the largest survived force times the pulse length; DCM: the jump that "

@@ -14,6 +14,8 @@ with the campaign's: ``docs/campaigns.md``)::
     iterations = 6                            # bisection steps: bracket / 2^6
     after = 3.0                               # s simulated after the pulse's end
     edge = 0.01                               # s, the pulse's lag time constant
+    runs_per_force = 3                        # perturbed runs of each force (default 1)
+    jitter = 0.005                            # s between their pulses' starts
 
 The push acts on the pelvis (at its CoM) as the paper's pulses do
 (:mod:`sim.disturbances`), from the nominal plan's time of the phase of ``step``: 25 %
@@ -22,8 +24,12 @@ after its touchdown (the plan's time: a late touchdown that the phase machine wa
 shifts the real phase by that delay). A run survives when it does not fall and its
 controller does not fail before the pulse's end plus ``after``.
 
-Each search bisects ``[0, force_max]``: the first run pushes with ``force_max / 2``;
-a survived force raises the lower bound, a fall lowers the upper one. Its result is the
+Each search bisects ``[0, force_max]``: the first force is ``force_max / 2``; a
+survived force raises the lower bound, a fall lowers the upper one. The walks are
+chaotic (docs/experiments/008-walk-chaos.md), so each force may be tried by
+``runs_per_force`` slightly perturbed runs, run ``j``'s pulse starting
+``(j - (runs_per_force - 1) / 2) * jitter`` after the phase's time (3 runs, 5 ms: -5, 0,
++5 ms): the force is survived when every one of them survives. Its result is the
 largest survived force times ``T`` (the pulse's impulse, N s, exact for the lagged pulse)
 and, as a capture measure, the jump of the DCM that impulse gives the whole system,
 ``Δξ = J / (M ω)`` with ``ω = sqrt(g / z_c)`` (M the system mass, z_c the mean CoM height
@@ -77,6 +83,12 @@ class ThresholdSpec:
     iterations: int = 6
     after: float = 3.0
     edge: float = 0.01
+    runs_per_force: int = 1
+    jitter: float = 0.005
+
+    def offset(self, run: int) -> float:
+        """How much later than the phase's time run ``run`` of a force pushes, s."""
+        return (run - 0.5 * (self.runs_per_force - 1)) * self.jitter
 
 
 @dataclass(frozen=True)
@@ -118,28 +130,38 @@ def parse_threshold(table: Any) -> ThresholdSpec:
     choices = {"directions": list(DIRECTIONS), "phases": list(PHASES)}
     for key, allowed in choices.items():
         value = table[key]
-        if not isinstance(value, list) or not value or any(v not in allowed for v in value):
+        if not isinstance(value, list) or not value:
             raise ThresholdError(
                 f"threshold.{key}: expected a non-empty list of {allowed}, got {shown(value)}"
             )
+        for k, v in enumerate(value):
+            if not isinstance(v, str) or v not in allowed:
+                raise ThresholdError(
+                    f"threshold.{key}[{k}]: expected one of {allowed}, got {shown(v)}"
+                )
     ranges = {
         "pulses": (1e-3, 2.0, "s"),
         "force_max": (1.0, 1e5, "N"),
         "after": (0.1, 60.0, "s"),
         "edge": (0.0, 0.5, "s"),
+        "jitter": (0.0, 0.1, "s"),
     }
     if not isinstance(table["pulses"], list) or not table["pulses"]:
         got = table["pulses"]
         raise ThresholdError(f"threshold.pulses: expected a non-empty list, got {shown(got)}")
     for key, (lo, hi, unit) in ranges.items():
         values = table.get(key, fields[key].default)
-        for v in values if isinstance(values, list) else [values]:
+        named = (
+            [(f"threshold.{key}[{k}]", v) for k, v in enumerate(values)]
+            if key == "pulses"
+            else [(f"threshold.{key}", values)]
+        )
+        for name, v in named:
             if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
                 raise ThresholdError(
-                    f"threshold.{key}: expected values in [{lo:g}, {hi:g}] {unit}"
-                    f", got {shown(values)}"
+                    f"{name}: expected a number in [{lo:g}, {hi:g}] {unit}, got {shown(v)}"
                 )
-    for key, lo, hi in (("step", 0, 1000), ("iterations", 1, 30)):
+    for key, lo, hi in (("step", 0, 1000), ("iterations", 1, 30), ("runs_per_force", 1, 9)):
         v = table.get(key, fields[key].default)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise ThresholdError(
@@ -185,26 +207,30 @@ def searches(spec: ThresholdSpec, task_labels: dict, scenario: dict, gait: Any) 
     return out
 
 
-def pushed(spec: ThresholdSpec, search: Search, force: float) -> tuple[dict, dict]:
-    """The scenario data and labels of ``search``'s run with a pulse of ``force`` N."""
+def pushed(spec: ThresholdSpec, search: Search, force: float, run: int = 0) -> tuple[dict, dict]:
+    """The scenario data and labels of ``search``'s run ``run`` (of ``runs_per_force``)
+    with a pulse of ``force`` N; the labels have ``run`` when there is more than one."""
     T = search.labels["pulse"]
+    start = search.start + spec.offset(run)
     data = dict(search.scenario)
     data["pushes"] = [
         {
             "force": [force * c for c in DIRECTIONS[search.labels["direction"]]],
-            "start": search.start,
+            "start": start,
             "duration": T,
             "edge": spec.edge,
             "body": "pelvis",
         }
     ]
     data["push_schedule"] = "none"
-    data["duration"] = search.start + T + spec.after
-    return data, search.labels | {"force": force}
+    data["duration"] = start + T + spec.after
+    labels = search.labels | {"force": force}
+    return data, labels | {"run": run} if spec.runs_per_force > 1 else labels
 
 
 def next_force(spec: ThresholdSpec, outcomes: list[bool]) -> tuple[float, float, float | None]:
-    """The bracket after the outcomes so far (True: survived) and the next force to try.
+    """The bracket after the outcomes of the forces so far (True: survived, by every run
+    of the force) and the next force to try.
 
     Returns:
         ``(lo, hi, next)``: the largest survived and the smallest fallen force of the
@@ -218,16 +244,19 @@ def next_force(spec: ThresholdSpec, outcomes: list[bool]) -> tuple[float, float,
 
 
 def summarize(spec: ThresholdSpec, labels: dict[str, Any], runs: list[dict]) -> dict[str, Any]:
-    """A finished search's result from its labels and its runs' metrics (in the order
-    they were run).
+    """A finished search's result from its labels and its runs' metrics (with their
+    ``"task"`` labels, in the order they were run, ``runs_per_force`` for each force).
 
     Returns:
         The search's labels plus ``impulse`` (the largest survived impulse, N s),
         ``bounded`` (some force made it fall), ``force`` (N), ``dcm_jump`` (m) and
         ``dcm_over_half_foot`` (the jump over the half-foot size along the push).
     """
-    outcomes = [_survived(m) for m in runs]
-    lo, hi, _ = next_force(spec, outcomes)
+    forces: dict[float, bool] = {}  # each force tried, in order: did every run survive
+    for m in runs:
+        force = m["task"]["force"]
+        forces[force] = forces.get(force, True) and _survived(m)
+    lo, hi, _ = next_force(spec, list(forces.values()))
     impulse = lo * labels["pulse"]
     first = runs[0] if runs else {}
     mass = first.get("info", {}).get("system_mass_kg") or math.nan
@@ -255,12 +284,12 @@ def results(spec: ThresholdSpec, rows: list[dict]) -> list[dict[str, Any]]:
     :func:`sim.campaign.load_results` gives them); searches still running are left out."""
     groups: dict[str, tuple[dict, list[dict]]] = {}
     for m in rows:
-        labels = {k: v for k, v in m["task"].items() if k != "force"}
+        labels = {k: v for k, v in m["task"].items() if k not in ("force", "run")}
         key = repr(sorted(labels.items()))
         groups.setdefault(key, (labels, []))[1].append(m)
     out = []
     for labels, runs in groups.values():
-        if len(runs) < spec.iterations:
+        if len(runs) < spec.iterations * spec.runs_per_force:
             continue
         out.append(summarize(spec, labels, runs))
     return out

@@ -367,6 +367,8 @@ after = 1.0
     [
         (('directions = ["+y"]', 'directions = ["up"]'), "threshold.directions"),
         (("iterations = 3", "iterations = 0"), "threshold.iterations"),
+        (("iterations = 3", "iterations = 3\nruns_per_force = 0"), "threshold.runs_per_force"),
+        (("iterations = 3", "iterations = 3\njitter = -0.001"), "threshold.jitter"),
         (("step = 1", "step = 99"), "threshold.step"),
         (('analysis = "push_threshold"', 'analysis = "paper"'), "threshold"),
     ],
@@ -424,3 +426,44 @@ def test_push_threshold_bisects_the_force_and_resumes_from_the_cache(tmp_path):
     text = write_report(tmp_path / "out").read_text()
     assert "## Push thresholds" in text and "figures/thresholds_0_05s.png" in text
     assert (tmp_path / "out" / "figures" / "thresholds_0_05s.png").stat().st_size > 10_000
+
+
+def test_a_force_counts_as_survived_only_when_every_perturbed_run_survives(tmp_path):
+    """``runs_per_force = 3``: each force is tried by three runs whose pulses start 5 ms
+    apart; one fall of the three makes the force a fall for the bisection."""
+    from sim.campaign.cache import code_version
+    from sim.campaign.run import _Bisection
+    from sim.threshold import results
+
+    text = THRESHOLD.replace("after = 1.0", "after = 1.0\nruns_per_force = 3\njitter = 0.005")
+    spec = load_campaign(_spec_file(tmp_path, text.replace("iterations = 3", "iterations = 2")))
+    plan = _Bisection(spec, tasks(spec, code_version()), code_version())
+    assert plan.total == 2 * 3
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    rows = []
+
+    def finish(batch, falls):
+        for task, fell in zip(batch, falls, strict=True):
+            metrics = {
+                "outcome": {"fell": fell, "error": None},
+                "info": {"system_mass_kg": 100.0},
+                "com_height_mean": 9.81,
+                "foot_half_size": [0.125, 0.05],
+            }
+            (runs / f"{task.key}.metrics.json").write_text(json.dumps(metrics))
+            rows.append(metrics | {"task": task.labels})
+
+    first = plan.round(runs, set())
+    assert [t.labels["force"] for t in first] == [2000.0] * 3
+    assert [t.labels["run"] for t in first] == [0, 1, 2]
+    starts = [t.scenario["pushes"][0]["start"] for t in first]
+    assert np.diff(starts) == pytest.approx([0.005, 0.005])
+    finish(first, [False, True, False])  # the middle run falls: 2000 N is a fall
+    second = plan.round(runs, set())[3:]
+    assert [t.labels["force"] for t in second] == [1000.0] * 3
+    finish(second, [False, False, False])
+    assert plan.round(runs, set())[6:] == []  # two forces: done
+    (found,) = results(spec.threshold, rows)
+    assert found["force"] == 1000.0 and found["impulse"] == pytest.approx(50.0)
+    assert found["bounded"]

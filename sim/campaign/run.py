@@ -61,31 +61,36 @@ class _Bisection:
     def __init__(self, spec: CampaignSpec, base: list[Task], version: str) -> None:
         self.spec, self.version = spec.threshold, version
         self.searches = threshold_searches(spec, base)
-        self.total = len(self.searches) * self.spec.iterations
+        self.total = len(self.searches) * self.spec.iterations * self.spec.runs_per_force
 
-    def task(self, search: Search, force: float) -> Task:
-        data, labels = pushed(self.spec, search, force)
-        return _task(labels, data, self.version, f"{search.labels}")
+    def tasks(self, search: Search, force: float) -> list[Task]:
+        """The runs of ``force`` in ``search``: ``runs_per_force`` perturbed ones."""
+        out = []
+        for run in range(self.spec.runs_per_force):
+            data, labels = pushed(self.spec, search, force, run)
+            out.append(_task(labels, data, self.version, f"{search.labels}"))
+        return out
 
-    def history(self, search: Search, runs: Path) -> tuple[list[Task], Task | None]:
-        """The search's tasks found complete, in order, and the next one (None: done)."""
+    def history(self, search: Search, runs: Path) -> tuple[list[Task], list[Task]]:
+        """The search's tasks found complete, in order, and the next force's runs not
+        complete yet (none: the search is done). A force is survived when every one of
+        its runs is."""
         done, outcomes = [], []
         while (force := next_force(self.spec, outcomes)[2]) is not None:
-            task = self.task(search, force)
-            path = runs / f"{task.key}.metrics.json"
-            if not path.exists():
-                return done, task
-            done.append(task)
-            outcomes.append(not cache.fell(path))
-        return done, None
+            tasks = self.tasks(search, force)
+            paths = [runs / f"{task.key}.metrics.json" for task in tasks]
+            missing = [t for t, path in zip(tasks, paths, strict=True) if not path.exists()]
+            done += [t for t, path in zip(tasks, paths, strict=True) if path.exists()]
+            if missing:
+                return done, missing
+            outcomes.append(not any(cache.fell(path) for path in paths))
+        return done, []
 
     def round(self, runs: Path, failed: set[str]) -> list[Task]:
         out = []
         for search in self.searches:
             done, following = self.history(search, runs)
-            out += done
-            if following is not None and following.key not in failed:
-                out.append(following)
+            out += done + [task for task in following if task.key not in failed]
         return out
 
 
