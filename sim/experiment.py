@@ -170,7 +170,9 @@ def simulate_scenario(
     metrics = compute_metrics(result.trace, result.outcome, info)
     if scenario.faults:
         dt = 1.0 / scenario.control.rate_hz
-        metrics["faults"] = fault_metrics(scenario.all_faults(), result.fault_ticks, dt)
+        metrics["faults"] = fault_metrics(
+            scenario.all_faults(), result.fault_ticks, dt, result.trace
+        )
     if scenario.controller.model_wearer == "estimated" and len(result.trace):
         metrics["identification"] = identification_metrics(
             result.trace, world.robot.total_mass, tuple(scenario.uncertainty.upper_body_shift)

@@ -29,8 +29,10 @@ Which ticks of a window a fault acts on is drawn tick by tick (severity the
 probability), from a generator seeded by the scenario's ``sensors.seed`` and the fault's
 index, so a run is reproducible. The controller is not told: it sees the faulty
 ``State`` and what the motors do. The trace records, per sample, which faults acted on
-that tick (:attr:`sim.trace.Trace.faults`), the metrics each fault's window and the
-ticks it acted on (:func:`fault_metrics`).
+that tick (:attr:`sim.trace.Trace.faults`), the metrics each fault's window, the ticks it
+acted on and when the controller flagged it (:func:`fault_metrics`): a controller that
+suspects a sole's sensor publishes the diagnostic ``ft_suspect``, (2,) in the order of
+:data:`sim.trace.FOOT_SITES`, 1 where it does.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+from sim.trace import FOOT_SITES, Trace
 
 __all__ = ["KINDS", "Fault", "FaultInjector", "fault_metrics", "fault_targets"]
 
@@ -169,11 +173,17 @@ class FaultInjector:
         return any(self.acting[k] for k, f in enumerate(self.faults) if f.kind == "tick_overrun")
 
 
-def fault_metrics(faults: Sequence[Fault], ticks: np.ndarray, dt: float) -> list[dict]:
-    """Per fault: its kind, target, window (s), severity and the ticks it acted on
-    (``ticks_acted``; ``time_acted`` s at the control period ``dt``)."""
-    return [
-        {
+def fault_metrics(
+    faults: Sequence[Fault], ticks: np.ndarray, dt: float, trace: Trace
+) -> list[dict]:
+    """Per fault: its kind, target, window (s), severity, the ticks it acted on
+    (``ticks_acted``; ``time_acted`` s at the control period ``dt``) and, for a sensor
+    fault, ``detected_after``: how long after the window's start the controller first
+    flagged the sensor (``ft_suspect``, module docstring), s at the trace's samples;
+    None if it never did."""
+    out = []
+    for f, n in zip(faults, ticks, strict=True):
+        entry = {
             "kind": f.kind,
             "target": f.target,
             "start": f.start,
@@ -182,5 +192,14 @@ def fault_metrics(faults: Sequence[Fault], ticks: np.ndarray, dt: float) -> list
             "ticks_acted": int(n),
             "time_acted": float(n * dt),
         }
-        for f, n in zip(faults, ticks, strict=True)
-    ]
+        if f.kind in SENSOR_KINDS:
+            flags = trace.diagnostics.get("ft_suspect")
+            flagged = np.zeros(len(trace.t), dtype=bool)
+            if flags is not None:
+                flagged = flags[:, FOOT_SITES.index(f.target)] == 1.0
+            flagged &= trace.t >= f.start - 1e-9
+            entry["detected_after"] = (
+                float(trace.t[np.argmax(flagged)] - f.start) if flagged.any() else None
+            )
+        out.append(entry)
+    return out

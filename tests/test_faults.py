@@ -182,16 +182,25 @@ def test_weak_motors_and_overrunning_ticks(settled) -> None:
 
 
 # In the first step's single support of scenarios/walk.toml (the left sole swings from
-# 3.02 to 3.35 s): what the walk rides out with no detection of its own (a dead stance
-# sensor releases the stance sole, a limp stance knee buckles it: those are the
-# controlled stop's to answer).
+# 3.02 to 3.35 s, the right one stands): what the walk rides out (a limp stance knee
+# buckles the stance leg: that is the controlled stop's to answer).
 RIDDEN_OUT = {
-    "the swing sole's sensor dead through its touchdown": ("ft_dropout", "l_sole", 0.5, 1.0),
+    "the stance sole's sensor dead": ("ft_dropout", "r_sole", 1.0, 1.0),
+    "the swing sole's sensor dead through its touchdown and after": (
+        "ft_dropout",
+        "l_sole",
+        1.0,
+        1.0,
+    ),
     "the stance sole's sensor frozen": ("ft_freeze", "r_sole", 0.5, 1.0),
     "the stance knee's encoder frozen": ("encoder_freeze", "r_knee", 0.3, 1.0),
     "the stance knee at half its torque": ("motor_weak", "r_knee", 0.3, 0.5),
     "every command a tick late": ("tick_overrun", "controller", 0.5, 1.0),
 }
+# How soon after a dead sensor's window opens the controller suspects it, s: the stance
+# sole's at once (sensor_ticks, within a 10 ms sample), the swing sole's at its touchdown,
+# forced after max_delay (0.15 s) past the planned one (3.35 s).
+DETECTED_WITHIN = {"ft_dropout r_sole": 0.01, "ft_dropout l_sole": 3.35 + 0.15 + 0.01 - 3.05}
 
 
 @pytest.mark.parametrize("case", list(RIDDEN_OUT))
@@ -211,15 +220,13 @@ def test_the_walk_rides_out_each_kind_of_fault(case: str) -> None:
     assert result.trace.faults[:, 0].sum() == round(duration * 100)  # the 100 Hz samples
     assert metrics["diagnostics"]["steps_done"]["max"] >= 3  # walks on
     assert metrics["diagnostics"]["qp_failed"]["max"] == 0
+    if kind == "ft_dropout":
+        assert 0.0 <= fault["detected_after"] <= DETECTED_WITHIN[f"{kind} {target}"]
 
 
-@pytest.mark.parametrize(
-    ("kind", "target"), [("ft_dropout", "r_sole"), ("motor_weak", "r_knee")], ids=str
-)
-def test_faults_the_walk_does_not_ride_out_never_raise(kind: str, target: str) -> None:
-    """A dead stance sensor, a limp stance knee: the run ends as a fall or a walk, never
-    in a controller exception."""
-    fault = {"kind": kind, "target": target, "start": 3.05, "duration": 0.3}
+def test_a_limp_stance_knee_never_raises() -> None:
+    """The run ends as a fall or a walk, never in a controller exception."""
+    fault = {"kind": "motor_weak", "target": "r_knee", "start": 3.05, "duration": 0.3}
     result, metrics, _ = simulate_scenario(
         load_scenario(WALK).replace(duration=4.5, faults=[fault])
     )

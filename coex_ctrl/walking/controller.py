@@ -397,6 +397,7 @@ class WalkingController:
             "landing_error": phases.landing_error,
             "plan_offset": references.plan_offset,
             "plan_rate": phases.rate,
+            "ft_suspect": np.array([float(phases.suspect[f]) for f in SOLE.values()]),
             "dcm_error": kin.com[:2]
             + (kin.J_com[:2] @ state.v) / references.omega
             - references.xi(),

@@ -28,6 +28,12 @@ Double support, left support, right support, on a footstep plan run in *plan tim
   ``sensor_ticks`` ticks is released, brought back down level and taken back when it
   touches again; it keeps its horizontal place meanwhile
   (docs/experiments/016-sole-release.md).
+- **A suspect sensor.** When that happens while no sole's sensor reports contact, the
+  sensors cannot all be right (nothing would carry the robot): the sole is held and its
+  sensor is suspect (:attr:`PhaseMachine.suspect`), and a suspect sensor is not believed
+  off the ground until it reports contact again. So is the sensor of a swing sole whose
+  touchdown was forced after ``max_delay`` with the sole, by the kinematics, within
+  ``SUSPECT_HEIGHT`` of the floor (docs/experiments/041-dead-foot-sensor.md).
 
 Frames: world (z up, x forward); positions m, times s.
 """
@@ -47,6 +53,7 @@ from coex_ctrl.kinematics import Kinematics
 __all__ = ["PHASES", "SOLE", "PhaseMachine", "PhaseTiming", "swing_path"]
 
 SOLE = {"left": "l_sole", "right": "r_sole"}
+SUSPECT_HEIGHT = 0.005  # m: a forced touchdown this close to the floor suspects the sensor
 PHASES = {"double": 0, "left": 1, "right": 2}  # the "phase" diagnostic's values
 
 
@@ -95,6 +102,7 @@ class PhaseMachine:
         swing_path: the swing's path, a function of plan time, or None.
         landed: step index -> (3,) sole position at its touchdown, m.
         landing_error: horizontal distance of the last touchdown from its footprint, m.
+        suspect: sole frame -> whether its sensor is suspect (module docstring).
     """
 
     def __init__(
@@ -116,6 +124,7 @@ class PhaseMachine:
         self.swinging: str | None = None
         self.swing_path: SwingTrajectory | None = None
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
+        self.suspect = dict.fromkeys(SOLE.values(), False)
         self.landed: dict[int, np.ndarray] = {}
         self.landing_error = np.nan
 
@@ -134,8 +143,9 @@ class PhaseMachine:
             step = steps[self.step_index]
             contact = self.contacts[SOLE[step.side]]
             t_lift = step.t_liftoff
-            if tau >= t_lift - cfg.ramp_time:
-                contact.ramp_to(0.0, state.feet[SOLE[step.side]].wrench[2])
+            if tau >= t_lift - cfg.ramp_time:  # a suspect sensor's load is not believed
+                sole = SOLE[step.side]
+                contact.ramp_to(0.0, None if self.suspect[sole] else state.feet[sole].wrench[2])
             if contact.weight == 0.0 and tau >= t_lift:
                 self.swinging = step.side
                 p0 = kin.pos[SOLE[step.side]].copy()
@@ -156,6 +166,8 @@ class PhaseMachine:
             near = np.linalg.norm(kin.pos[sole][:2] - step.position) <= cfg.touchdown_radius
             landed = state.feet[sole].contact and (late or (half and near))
             if landed or (late and waited >= cfg.max_delay):
+                if not landed and kin.pos[sole][2] - self.ground <= SUSPECT_HEIGHT:
+                    self.suspect[sole] = True
                 self.contacts[sole].ramp_to(1.0)
                 self.landed[self.step_index] = kin.pos[sole].copy()
                 self.landing_error = float(np.linalg.norm(kin.pos[sole][:2] - step.position))
@@ -186,7 +198,13 @@ class PhaseMachine:
 
     def _follow_sensors(self, state: State) -> None:
         """Release a planned stance sole its sensor sees off the ground, and take it back
-        once it touches again; each change needs ``sensor_ticks`` consecutive readings."""
+        once it touches again; each change needs ``sensor_ticks`` consecutive readings.
+        A sensor that would release a sole while no sole reports contact is suspect, and
+        its sole held, until it reports contact again (module docstring)."""
+        unloaded = not any(f.contact for f in state.feet.values())
+        for sole in SOLE.values():
+            if state.feet[sole].contact:
+                self.suspect[sole] = False
         for side, sole in SOLE.items():
             if side == self.swinging or self.lifting(sole):
                 self.disagree[sole] = 0
@@ -198,7 +216,10 @@ class PhaseMachine:
             else:
                 self.disagree[sole] = 0
             if self.disagree[sole] >= self.config.sensor_ticks:
-                contact.ramp_to(0.0 if held else 1.0, state.feet[sole].wrench[2])
+                if held and (unloaded or self.suspect[sole]):
+                    self.suspect[sole] = True
+                else:
+                    contact.ramp_to(0.0 if held else 1.0, state.feet[sole].wrench[2])
                 self.disagree[sole] = 0
 
     def holds(self, sole: str) -> bool:
