@@ -46,6 +46,9 @@ class State:
         feet: sole site name -> :class:`FootSensor`.
         zmp: (3,) measured ZMP (the CoP of all ground contacts) in world coordinates on
             the ground plane, m; NaN when no foot touches the ground.
+        tau: (nv - 6,) joint torques the series-elastic actuators measure, N m, in the
+            model's joint order: what the motors delivered over the last control period;
+            None where the drivers do not measure them.
     """
 
     t: float
@@ -53,6 +56,7 @@ class State:
     v: np.ndarray
     feet: Mapping[str, FootSensor]
     zmp: np.ndarray
+    tau: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

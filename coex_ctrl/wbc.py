@@ -302,6 +302,11 @@ class WholeBodyQP:
 
     Raises:
         ValueError: an unknown ``solver``, or a contact or task frame the model lacks.
+
+    Attributes:
+        tau_limit: (nv - 6,) the motors' torque limits the problem keeps to, N m: the
+            model's, lowered where a motor is known to deliver less
+            (:class:`coex_ctrl.motors.MotorMonitor`).
     """
 
     def __init__(
@@ -327,6 +332,7 @@ class WholeBodyQP:
         self.with_centroidal = with_centroidal
         self.sole_damping = sole_damping
         self.budget = budget
+        self.tau_limit = np.array(model.tau_limit, dtype=float)
 
     def physics_level(
         self,
@@ -366,7 +372,7 @@ class WholeBodyQP:
             q,
             v,
             self.sole_damping,
-            model.tau_limit,
+            self.tau_limit,
             model.q_lower,
             model.q_upper,
             self.horizon,

@@ -27,6 +27,7 @@ from sim.metrics import compute_metrics, identification_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
 from sim.scenario import Scenario, WearerSection
 from sim.sensors import SensorConfig
+from sim.stops import controlled_stop
 from sim.world import World, WorldConfig, build_world, standing_pose
 
 __all__ = [
@@ -150,7 +151,9 @@ def simulate_scenario(
 ) -> tuple[RunResult, dict, World]:
     """Run a scenario in memory: the run result, its metrics dict and the world it ran in.
 
-    A controller exception does not raise: it is in the metrics' outcome. With
+    A controller exception does not raise: it is in the metrics' outcome. With faults
+    the metrics have ``"faults"`` (:func:`sim.faults.fault_metrics`) and ``"stop"``
+    (:func:`sim.stops.controlled_stop`). With
     ``controller.model_wearer = "estimated"`` the metrics have ``"identification"``
     (:func:`sim.metrics.identification_metrics`).
     """
@@ -173,6 +176,7 @@ def simulate_scenario(
         metrics["faults"] = fault_metrics(
             scenario.all_faults(), result.fault_ticks, dt, result.trace
         )
+        metrics["stop"] = controlled_stop(result.trace, result.outcome.fell)
     if scenario.controller.model_wearer == "estimated" and len(result.trace):
         metrics["identification"] = identification_metrics(
             result.trace, world.robot.total_mass, tuple(scenario.uncertainty.upper_body_shift)

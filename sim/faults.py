@@ -16,6 +16,8 @@ kind               target               in the window
 ``encoder_freeze`` an actuated joint    the joint's angle repeats the one last delivered
                                         and its rate reads zero. Severity: the share of
                                         ticks stale.
+``torque_dropout`` an actuated joint    the joint's series-elastic torque sensor reads
+                                        zero. Severity: the share of ticks dropped.
 ``motor_weak``     an actuated joint    the motor's torque limit (its ``ctrlrange``) is
                                         ``1 - severity`` of its own: severity the share
                                         lost (1: a limp motor, no torque).
@@ -48,8 +50,9 @@ from sim.trace import FOOT_SITES, Trace
 __all__ = ["KINDS", "Fault", "FaultInjector", "fault_metrics", "fault_targets"]
 
 SENSOR_KINDS = ("ft_dropout", "ft_freeze")
-JOINT_KINDS = ("encoder_freeze", "motor_weak")
+JOINT_KINDS = ("encoder_freeze", "torque_dropout", "motor_weak")
 KINDS = (*SENSOR_KINDS, *JOINT_KINDS, "tick_overrun")
+MOTOR_FLAGGED = ("torque_dropout", "motor_weak")  # kinds a failed motor flag answers
 CONTROLLER = "controller"  # the target of a tick overrun
 
 
@@ -134,10 +137,11 @@ class FaultInjector:
                 self.acting[k] = self._rng[k].random() < f.severity
             self.ticks[k] += self.acting[k]
 
-    def sense(self, q: np.ndarray, v: np.ndarray, wrenches: np.ndarray) -> bool:
+    def sense(self, q: np.ndarray, v: np.ndarray, wrenches: np.ndarray, tau: np.ndarray) -> bool:
         """Apply this tick's sensor faults in place to the measured ``q``, ``v`` (the
-        controller's convention) and the (n_feet, 6) sole wrenches; returns whether a
-        wrench was changed (its CoP, contact and the ZMP are then to be made again)."""
+        controller's convention), the (n_feet, 6) sole wrenches and the joint torques
+        ``tau`` (joint order); returns whether a wrench was changed (its CoP, contact and
+        the ZMP are then to be made again)."""
         changed = False
         for k, f in enumerate(self.faults):
             i = self._index[k]
@@ -155,6 +159,8 @@ class FaultInjector:
                     q[qa] = self._held[k][0]
                     v[da] = 0.0
                 self._held[k] = np.array([q[qa]])
+            elif f.kind == "torque_dropout" and self.acting[k]:
+                tau[self._dof[k] - 6] = 0.0
         return changed
 
     def limits(self, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -177,10 +183,11 @@ def fault_metrics(
     faults: Sequence[Fault], ticks: np.ndarray, dt: float, trace: Trace
 ) -> list[dict]:
     """Per fault: its kind, target, window (s), severity, the ticks it acted on
-    (``ticks_acted``; ``time_acted`` s at the control period ``dt``) and, for a sensor
-    fault, ``detected_after``: how long after the window's start the controller first
-    flagged the sensor (``ft_suspect``, module docstring), s at the trace's samples;
-    None if it never did."""
+    (``ticks_acted``; ``time_acted`` s at the control period ``dt``) and
+    ``detected_after``: how long after the window's start the controller first flagged
+    the sole's sensor (``ft_suspect``) or the joint's motor (``motor_failed``, for a weak
+    motor or a dead torque sensor; module docstring), s at the trace's samples; None if
+    it never did or has no such flag for the kind."""
     out = []
     for f, n in zip(faults, ticks, strict=True):
         entry = {
@@ -192,14 +199,18 @@ def fault_metrics(
             "ticks_acted": int(n),
             "time_acted": float(n * dt),
         }
+        flagged = np.zeros(len(trace.t), dtype=bool)
         if f.kind in SENSOR_KINDS:
             flags = trace.diagnostics.get("ft_suspect")
-            flagged = np.zeros(len(trace.t), dtype=bool)
             if flags is not None:
                 flagged = flags[:, FOOT_SITES.index(f.target)] == 1.0
-            flagged &= trace.t >= f.start - 1e-9
-            entry["detected_after"] = (
-                float(trace.t[np.argmax(flagged)] - f.start) if flagged.any() else None
-            )
+        elif f.kind in MOTOR_FLAGGED:
+            flags = trace.diagnostics.get("motor_failed")
+            if flags is not None:
+                flagged = flags[:, trace.joint_names.index(f.target)] == 1.0
+        flagged &= trace.t >= f.start - 1e-9
+        entry["detected_after"] = (
+            float(trace.t[np.argmax(flagged)] - f.start) if flagged.any() else None
+        )
         out.append(entry)
     return out

@@ -230,6 +230,7 @@ class SensorsSection:
     noise_q: float = _f(0.0, "joint angle noise SD, rad", 0.0, 0.1)
     noise_v: float = _f(0.0, "velocity noise SD, m/s or rad/s", 0.0, 1.0)
     noise_force: float = _f(0.0, "foot force noise SD, N", 0.0, 100.0)
+    noise_tau: float = _f(0.0, "joint torque sensor noise SD, N m", 0.0, 100.0)
     delay_ticks: int = _f(0, "sensor delay, control ticks", 0, 100)
     seed: int = _f(0, "noise seed", 0, 2**31 - 1)
 

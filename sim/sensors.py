@@ -41,6 +41,7 @@ class SensorConfig:
         noise_q: standard deviation of joint-angle noise, rad (base pose exact).
         noise_v: standard deviation of generalized-velocity noise, m/s or rad/s.
         noise_force: standard deviation of foot force noise, N (torques: this times 0.1 m).
+        noise_tau: standard deviation of the joint torque sensors' noise, N m.
         delay_ticks: the controller sees the state of this many ticks ago.
         seed: seed of the noise generator.
     """
@@ -49,6 +50,7 @@ class SensorConfig:
     noise_q: float = 0.0
     noise_v: float = 0.0
     noise_force: float = 0.0
+    noise_tau: float = 0.0
     delay_ticks: int = 0
     seed: int = 0
 
@@ -364,7 +366,9 @@ class Sensors:
         :func:`foot_contacts` plus the force noise (``[force; torque]`` in the sole site's
         axes about the sole centre, N and N m), its CoP ``(x, y)`` in the sole frame, m, and
         the contact flag (normal force above ``contact_threshold``); the ZMP is that of the
-        feet in contact, world coordinates on ``z = 0``, NaN when none is. All contact forces
+        feet in contact, world coordinates on ``z = 0``, NaN when none is. The joint torques
+        are the series-elastic actuators': what the motors delivered in the last physics
+        step (``qfrc_actuator``, within their limits) plus ``noise_tau``. All contact forces
         are read in one compiled call (:func:`_read_kernel`); with pyramidal friction cones
         (``<option cone="pyramidal"/>``) each contact's force is first decoded by
         ``mj_contactForce``, slower but the same readings. ``faults``' sensor faults
@@ -373,7 +377,7 @@ class Sensors:
         makes its CoP, its contact flag and the ZMP again.
         """
         cfg, rng, n_feet = self.config, self._rng, len(self.foot_geoms)
-        # The noise is drawn in this order: joint angles, velocities, foot by foot.
+        # The noise is drawn in this order: joint angles, velocities, foot by foot, torques.
         noise_q = rng.normal(0.0, cfg.noise_q, self.m.nq - 7) if cfg.noise_q > 0 else None
         noise_v = rng.normal(0.0, cfg.noise_v, self.m.nv) if cfg.noise_v > 0 else None
         noise = _NO_NOISE
@@ -383,11 +387,14 @@ class Sensors:
                 noise[k, :3] = rng.normal(0.0, cfg.noise_force, 3)
                 noise[k, 3:] = rng.normal(0.0, 0.1 * cfg.noise_force, 3)
         q, v, rows, zmp = _sense(self.m, d, self._feet, cfg.contact_threshold, noise)
+        tau = d.qfrc_actuator[6:].copy()
         if noise_q is not None:
             q[7:] += noise_q
         if noise_v is not None:
             v += noise_v
-        if faults is not None and faults.sense(q, v, rows[:, _MEASURED]):
+        if cfg.noise_tau > 0:
+            tau += rng.normal(0.0, cfg.noise_tau, len(tau))
+        if faults is not None and faults.sense(q, v, rows[:, _MEASURED], tau):
             sites = self._feet[1 : 1 + n_feet]
             zmp = measured_zmp(rows, sites, d.site_xpos, d.site_xmat, cfg.contact_threshold)
         self._rows = rows
@@ -396,5 +403,5 @@ class Sensors:
             name: FootSensor(rows[k, _MEASURED], rows[k, _COP], flags[k] == 1.0)
             for k, name in enumerate(self.foot_geoms)
         }
-        self._buffer.append(State(float(d.time), q, v, feet, zmp))
+        self._buffer.append(State(float(d.time), q, v, feet, zmp, tau))
         return self._buffer[0]

@@ -21,7 +21,7 @@ import numpy as np
 
 from coex_ctrl import hqp, kinematics
 from coex_ctrl.contacts import FlatFootContact
-from coex_ctrl.controller import SafeFallback, check_state
+from coex_ctrl.controller import BalanceConfig, BalanceController, SafeFallback, check_state
 from coex_ctrl.feedback import Feedback, FeedbackSignals, make_feedback
 from coex_ctrl.gains import Gains, check_solver
 from coex_ctrl.gait import (
@@ -34,6 +34,7 @@ from coex_ctrl.gait import (
 )
 from coex_ctrl.interface import Command, State
 from coex_ctrl.model import RobotModel
+from coex_ctrl.motors import MotorMonitor
 from coex_ctrl.wbc import WholeBodyQP
 
 from .phases import PHASES, SOLE, PhaseMachine, swing_path
@@ -103,6 +104,15 @@ class WalkingConfig:
             straightens at the liftoff, took the CoM level's freedom in single support
             (docs/experiments/033-planned-momentum.md).
         max_delay: longest wait for a late touchdown before the contact is forced, s.
+        motor_ticks, motor_share, motor_floor: a motor that delivers less than its command
+            by more than ``motor_share`` of it plus ``motor_floor`` (N m) on ``motor_ticks``
+            consecutive ticks has failed (:class:`coex_ctrl.motors.MotorMonitor`); the
+            stack then keeps to what it still delivers.
+        motor_stop: a failed motor that delivers less than this share of its limit stops
+            the walk: no further liftoff, the swing sole (if any) lands, and from the tick
+            both soles report contact the balance controller holds the robot in double
+            support (:class:`coex_ctrl.controller.BalanceController`, the posture and
+            gains of the walk; docs/experiments/042-controlled-stop.md).
         preview_time: preview horizon of the CoM servo, s.
         mu: friction coefficient of the contacts.
         solver: HQP back-end; a cascade (:data:`coex_ctrl.gains.DAMPED_SOLVERS`), since the
@@ -139,6 +149,10 @@ class WalkingConfig:
     sole_damping: float = 20.0
     joint_limit_horizon: float = 0.05
     max_delay: float = 0.15
+    motor_ticks: int = 5
+    motor_share: float = 0.2
+    motor_floor: float = 5.0
+    motor_stop: float = 0.25
     preview_time: float = 1.6
     mu: float = 0.7
     solver: str = "cascade:daqp"
@@ -158,6 +172,12 @@ class WalkingController:
     shortened by ``SHORTENING`` until they can, at most ``MAX_SHORTENINGS`` times
     (docs/experiments/034-planned-height-and-hip-torque.md).
 
+    The motors are watched every tick (:class:`coex_ctrl.motors.MotorMonitor`, on the
+    measured joint torques): a failed motor's limit in the stack becomes what it still
+    delivers, and one that delivers less than ``motor_stop`` of its own stops the walk (a
+    controlled stop, :class:`WalkingConfig`). The diagnostics ``motor_failed`` (nv - 6,
+    1 where a motor has failed) and ``stopping`` (1 from the stop on) say so.
+
     Args:
         model: the controller's model (of the exo and the wearer it assumes).
         q_posture: (nv - 6,) joint posture, rad: a standing pose, both soles flat.
@@ -172,6 +192,9 @@ class WalkingController:
         stance_height: the CoM's height above the soles the walk is planned at (the
             posture's), m.
         momentum: the planned walk's momentum.
+        motors: the motor monitor.
+        stop_at: when the walk began to stop, s (None: it walks).
+        balance: the controller holding the robot after the stop (None before).
     """
 
     def __init__(
@@ -205,6 +228,12 @@ class WalkingController:
             budget=cfg.budget,
         )
         self.fallback = SafeFallback(model, q_posture)
+        self.motors = MotorMonitor(
+            model.tau_limit, cfg.motor_ticks, cfg.motor_share, cfg.motor_floor
+        )
+        self.stop_at: float | None = None
+        self.balance: BalanceController | None = None
+        self._commanded: np.ndarray | None = None  # the last tick's torques
         q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], self.q_posture))
         standing = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
         self.stance_height = float(
@@ -330,6 +359,12 @@ class WalkingController:
         raises :class:`coex_ctrl.controller.SafeStopError` on a non-finite state.
         """
         check_state(state, self.model)
+        self._watch_motors(state)
+        if self.stop_at is not None and all(
+            state.feet[f].contact or (self.phases is not None and self.phases.suspect[f])
+            for f in SOLE.values()
+        ):
+            return self._hold(state)
         cfg = self.config
         t0 = time.perf_counter()
         kin = kinematics.compute(self.model, state.q, state.v, list(self.wbc.frames))
@@ -344,7 +379,9 @@ class WalkingController:
             if dx != 0.0:
                 references.move_footprints(phases.plan, dx)
             self._swing = None
-        if cfg.step_adaptation and phases.swinging is not None:
+        if self.stop_at is not None and not phases.stopped:
+            phases.stop(kin)
+        if cfg.step_adaptation and phases.swinging is not None and not phases.stopped:
             self._adapt_step(state, kin, tau_plan)
         zmp_now = references.advance(tau_plan)
         support = self._support(tau_plan)
@@ -398,6 +435,7 @@ class WalkingController:
             "plan_offset": references.plan_offset,
             "plan_rate": phases.rate,
             "ft_suspect": np.array([float(phases.suspect[f]) for f in SOLE.values()]),
+            **self._motor_diagnostics(),
             "dcm_error": kin.com[:2]
             + (kin.J_com[:2] @ state.v) / references.omega
             - references.xi(),
@@ -415,4 +453,46 @@ class WalkingController:
         }
         for name, r in zip(result.level_names, result.hqp.residuals, strict=True):
             diagnostics[f"residual_{name}"] = r.equality
+        self._commanded = tau.copy()
         return Command(tau, diagnostics)
+
+    def _watch_motors(self, state: State) -> None:
+        """Compare the last tick's torques with the measured ones; a motor found failed
+        bounds the stack's torques by what it delivers, and one below ``motor_stop`` of
+        its limit starts the stop."""
+        motors = self.motors
+        if not motors.update(state.t, self._commanded, state.tau):
+            return
+        self.wbc.tau_limit = np.minimum(self.wbc.tau_limit, motors.capacity)
+        if self.balance is not None:
+            self.balance.wbc.tau_limit = self.wbc.tau_limit.copy()
+        weak = motors.failed & (motors.capacity < self.config.motor_stop * motors.tau_limit)
+        if self.stop_at is None and weak.any():
+            self.stop_at = state.t
+
+    def _hold(self, state: State) -> Command:
+        """The stopped walk's tick: both soles down, the balance controller holds the robot
+        (made at the first such tick, from the walk's posture and gains)."""
+        cfg = self.config
+        if self.balance is None:
+            self.balance = BalanceController(
+                self.model,
+                self.q_posture,
+                BalanceConfig(cfg.gains, cfg.mu, cfg.solver, cfg.dt, cfg.budget),
+            )
+            self.balance.wbc.tau_limit = self.wbc.tau_limit.copy()
+        command = self.balance.step(state)
+        self._commanded = np.array(command.tau, dtype=float)
+        diagnostics = {
+            **command.diagnostics,
+            **self._motor_diagnostics(),
+            "phase": PHASES["double"],
+            "steps_done": 0 if self.phases is None else self.phases.step_index,
+        }
+        return Command(command.tau, diagnostics)
+
+    def _motor_diagnostics(self) -> dict[str, float | np.ndarray]:
+        return {
+            "motor_failed": self.motors.failed.astype(float),
+            "stopping": float(self.stop_at is not None),
+        }

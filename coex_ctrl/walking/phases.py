@@ -34,6 +34,10 @@ Double support, left support, right support, on a footstep plan run in *plan tim
   off the ground until it reports contact again. So is the sensor of a swing sole whose
   touchdown was forced after ``max_delay`` with the sole, by the kinematics, within
   ``SUSPECT_HEIGHT`` of the floor (docs/experiments/041-dead-foot-sensor.md).
+- **A stop.** :meth:`PhaseMachine.stop` ends the walk where it is: no further liftoff (a
+  sole being released for one is taken back), and a swinging sole comes straight down
+  from where it is at ``descent_speed``, its first contact its touchdown
+  (docs/experiments/042-controlled-stop.md).
 
 Frames: world (z up, x forward); positions m, times s.
 """
@@ -54,6 +58,7 @@ __all__ = ["PHASES", "SOLE", "PhaseMachine", "PhaseTiming", "swing_path"]
 
 SOLE = {"left": "l_sole", "right": "r_sole"}
 SUSPECT_HEIGHT = 0.005  # m: a forced touchdown this close to the floor suspects the sensor
+STOP_DEPTH = 0.01  # m: how far below the floor a stopping swing's target comes to rest
 PHASES = {"double": 0, "left": 1, "right": 2}  # the "phase" diagnostic's values
 
 
@@ -67,6 +72,7 @@ class PhaseTiming(Protocol):
     landing_lead: float
     touchdown_radius: float
     max_delay: float
+    descent_speed: float
     sensor_ticks: int
     dt: float
 
@@ -103,6 +109,7 @@ class PhaseMachine:
         landed: step index -> (3,) sole position at its touchdown, m.
         landing_error: horizontal distance of the last touchdown from its footprint, m.
         suspect: sole frame -> whether its sensor is suspect (module docstring).
+        stopped: whether :meth:`stop` has ended the walk.
     """
 
     def __init__(
@@ -127,6 +134,8 @@ class PhaseMachine:
         self.suspect = dict.fromkeys(SOLE.values(), False)
         self.landed: dict[int, np.ndarray] = {}
         self.landing_error = np.nan
+        self.stopped = False
+        self._descent: tuple[np.ndarray, float] | None = None  # a stopping swing's start
 
     def update(
         self,
@@ -139,7 +148,7 @@ class PhaseMachine:
         self.delay += (1.0 - self.rate) * cfg.dt
         tau = t - self.delay
         steps = self.plan.steps
-        if self.swinging is None and self.step_index < len(steps):
+        if self.swinging is None and self.step_index < len(steps) and not self.stopped:
             step = steps[self.step_index]
             contact = self.contacts[SOLE[step.side]]
             t_lift = step.t_liftoff
@@ -164,7 +173,7 @@ class PhaseMachine:
                 self.delay += cfg.dt  # the plan waits for the foot
                 tau = t - self.delay
             near = np.linalg.norm(kin.pos[sole][:2] - step.position) <= cfg.touchdown_radius
-            landed = state.feet[sole].contact and (late or (half and near))
+            landed = state.feet[sole].contact and (late or (half and near) or self.stopped)
             if landed or (late and waited >= cfg.max_delay):
                 if not landed and kin.pos[sole][2] - self.ground <= SUSPECT_HEIGHT:
                     self.suspect[sole] = True
@@ -173,6 +182,7 @@ class PhaseMachine:
                 self.landing_error = float(np.linalg.norm(kin.pos[sole][:2] - step.position))
                 self.swinging = None
                 self.swing_path = None
+                self._descent = None
                 self.rate = 1.0
                 self.waiting_since = None
                 self.step_index += 1
@@ -184,14 +194,32 @@ class PhaseMachine:
 
     def swing_target(self, tau: float) -> SwingSample:
         """The swing path at plan time ``tau``: position (m), and velocity (m/s) and
-        acceleration (m/s²) on the clock, at :attr:`rate`."""
+        acceleration (m/s²) on the clock, at :attr:`rate`; after a stop, the descent."""
+        if self._descent is not None:
+            start, tau0 = self._descent
+            speed = self.config.descent_speed
+            pos = start.copy()
+            pos[2] = max(start[2] - speed * (tau - tau0), self.ground - STOP_DEPTH)
+            vel = np.array([0.0, 0.0, -speed if pos[2] > self.ground - STOP_DEPTH else 0.0])
+            return pos, vel, np.zeros(3)
         pos, vel, acc = self.swing_path(tau)
         return pos, self.rate * vel, self.rate**2 * acc
+
+    def stop(self, kin: Kinematics) -> None:
+        """End the walk here (module docstring): no further liftoff, a sole being
+        released for one taken back, a swinging sole brought straight down from its
+        position in ``kin``."""
+        self.stopped = True
+        self.rate = 1.0
+        if self.swinging is not None:
+            self._descent = (kin.pos[SOLE[self.swinging]].copy(), self.tau)
+        elif self.step_index < len(self.plan.steps):
+            self.contacts[SOLE[self.plan.steps[self.step_index].side]].ramp_to(1.0)
 
     def lifting(self, sole: str) -> bool:
         """The sole is being released for its planned liftoff and not yet swinging (its
         ramp may already have reached zero a tick before the swing starts)."""
-        if self.swinging is not None or self.step_index >= len(self.plan.steps):
+        if self.swinging is not None or self.step_index >= len(self.plan.steps) or self.stopped:
             return False
         step = self.plan.steps[self.step_index]
         return SOLE[step.side] == sole and self.tau >= step.t_liftoff - self.config.ramp_time
