@@ -171,7 +171,7 @@ def _campaign(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from sim.campaign import CampaignError, load_campaign, tasks, threshold_searches
+    from sim.campaign import CampaignError, fault_tasks, load_campaign, tasks, threshold_searches
 
     status = 0
     for path in args.files:
@@ -183,6 +183,8 @@ def _check(args: argparse.Namespace) -> int:
                 what = f"{len(runs)} runs"
                 if spec.threshold is not None:
                     what = f"{len(threshold_searches(spec, runs))} push-threshold searches"
+                if spec.fault_grid is not None:
+                    what = f"{len(fault_tasks(spec, runs))} fault runs"
                 print(f"{path}: a valid campaign, {spec.name!r}: {what}")
             else:
                 s = load_scenario(path)

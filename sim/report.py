@@ -20,6 +20,9 @@ What it holds:
 - with ``analysis = "push_threshold"`` (:mod:`sim.threshold`): the largest push survived
   per controller, pulse, phase and direction (mean ± SD over the wearers, N s, and the
   DCM jump over the half-foot size) and ``thresholds_<pulse>s.png``, polar plots;
+- with ``analysis = "faults"`` (:mod:`sim.fault_grid`): per phase, fault and severity,
+  each controller's verdicts (rides it out, a controlled stop, a fall) and how soon it
+  flagged the fault, and ``faults.png``, every run's verdict;
 - the campaign's invocations: machine, executor, runs and wall time of each;
 - every run's row (labels, fall, scores).
 
@@ -39,6 +42,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from sim.campaign import load_results  # noqa: E402
+from sim.fault_grid import fault_section  # noqa: E402
 from sim.stats import SCORES, ScenarioAnalysis, analyse, frame  # noqa: E402
 from sim.threshold import ThresholdSpec  # noqa: E402
 from sim.threshold import results as threshold_results  # noqa: E402
@@ -488,9 +492,13 @@ def write_report(out: str | Path) -> Path:
     ]
     if index["analysis"] == "push_threshold":
         lines += _threshold_section(index, rows, figures)
+    elif index["analysis"] == "faults":
+        lines += fault_section(index, rows, figures)
     elif index["sweeps"]:
         lines += _sweep_section(df, index, figures)
-    if index["analysis"] == "paper" or not (index["sweeps"] or index.get("threshold")):
+    if index["analysis"] == "paper" or not (
+        index["sweeps"] or index.get("threshold") or index.get("fault_grid")
+    ):
         lines += _score_sections(df, rows, index, out, figures)
     lines += _invocations(index)
     lines += _runs_table(df)

@@ -55,7 +55,7 @@ __all__ = [
     "Search",
     "ThresholdSpec",
     "parse_threshold",
-    "push_start",
+    "phase_start",
     "results",
     "searches",
     "summarize",
@@ -170,13 +170,15 @@ def parse_threshold(table: Any) -> ThresholdSpec:
     return ThresholdSpec(**{k: (list(v) if isinstance(v, list) else v) for k, v in table.items()})
 
 
-def push_start(gait: Any, step: int, phase: str) -> float:
-    """When a push of ``phase`` of ``step`` starts, on the nominal plan (s).
+def phase_start(gait: Any, step: int, phase: str, key: str = "threshold.step") -> float:
+    """When ``phase`` of ``step`` comes on the nominal plan (s): a push's or a fault's
+    start.
 
     Args:
         gait: :class:`coex_ctrl.gait.GaitParameters` of the walk.
         step: the step index (0: the first step).
         phase: one of :data:`PHASES`.
+        key: the spec key ``step`` came from, for the error.
 
     Raises:
         ValueError: the plan has no such step (or no step after it for "double").
@@ -184,9 +186,7 @@ def push_start(gait: Any, step: int, phase: str) -> float:
     plan = plan_footsteps(gait, (0.0, gait.step_width / 2), (0.0, -gait.step_width / 2))
     last = len(plan.steps) - (2 if phase == "double" else 1)
     if not 0 <= step <= last:
-        raise ValueError(
-            f"threshold.step: the plan has steps 0 to {last} for {shown(phase)}, got {step}"
-        )
+        raise ValueError(f"{key}: the plan has steps 0 to {last} for {shown(phase)}, got {step}")
     s = plan.steps[step]
     if phase == "early_single":
         return s.t_liftoff + 0.25 * (s.t_touchdown - s.t_liftoff)
@@ -200,7 +200,7 @@ def searches(spec: ThresholdSpec, task_labels: dict, scenario: dict, gait: Any) 
     out = []
     for direction in spec.directions:
         for phase in spec.phases:
-            start = push_start(gait, spec.step, phase)
+            start = phase_start(gait, spec.step, phase)
             for pulse in spec.pulses:
                 labels = task_labels | {"direction": direction, "phase": phase, "pulse": pulse}
                 out.append(Search(labels, scenario, start))

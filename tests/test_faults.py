@@ -149,6 +149,38 @@ class Ramp:
         return Command(np.full(8, float(self.k)))
 
 
+class Recording(Ramp):
+    """A :class:`Ramp` that keeps every measured joint torque."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.measured: list[np.ndarray] = []
+
+    def step(self, state: State) -> Command:
+        self.measured.append(state.tau.copy())
+        return super().step(state)
+
+
+def test_the_torque_sensors_read_what_the_motors_delivered(settled) -> None:
+    world = settled
+    world.reset(standing_pose(world.robot))
+    joints = robot_motor_joints()
+    faults = (
+        Fault("motor_weak", joints[0], 0.0, 1.0, 0.75),
+        Fault("torque_dropout", joints[2], 0.02, 0.03, 1.0),
+    )
+    controller = Recording()
+    result = run(world, controller, RunConfig(duration=0.1, record_rate_hz=1000.0, faults=faults))
+    trace = result.trace
+    measured = np.array(controller.measured)  # tick k reads what tick k - 1's command gave
+    dropped = (trace.t[1:] >= 0.02 - 1e-9) & (trace.t[1:] < 0.05 - 1e-9)
+    delivered = trace.tau[:-1].copy()
+    delivered[dropped, trace.joint_names.index(joints[2])] = 0.0
+    np.testing.assert_allclose(measured[1:], delivered, atol=1e-9)
+    j0 = trace.joint_names.index(joints[0])
+    assert measured[-1, j0] < trace.tau_cmd[-2, j0]  # the weak motor's torque, not the command
+
+
 def test_weak_motors_and_overrunning_ticks(settled) -> None:
     world = settled
     world.reset(standing_pose(world.robot))
@@ -183,7 +215,7 @@ def test_weak_motors_and_overrunning_ticks(settled) -> None:
 
 # In the first step's single support of scenarios/walk.toml (the left sole swings from
 # 3.02 to 3.35 s, the right one stands): what the walk rides out (a limp stance knee
-# buckles the stance leg: that is the controlled stop's to answer).
+# buckles the stance leg: that is the controlled stop's to answer, below).
 RIDDEN_OUT = {
     "the stance sole's sensor dead": ("ft_dropout", "r_sole", 1.0, 1.0),
     "the swing sole's sensor dead through its touchdown and after": (
@@ -224,11 +256,32 @@ def test_the_walk_rides_out_each_kind_of_fault(case: str) -> None:
         assert 0.0 <= fault["detected_after"] <= DETECTED_WITHIN[f"{kind} {target}"]
 
 
-def test_a_limp_stance_knee_never_raises() -> None:
-    """The run ends as a fall or a walk, never in a controller exception."""
-    fault = {"kind": "motor_weak", "target": "r_knee", "start": 3.05, "duration": 0.3}
+# Where the walk cannot go on: the stance knee limp from early in single support (the
+# walk falls at 3.45 s without the stop), or from the double support before it; the
+# knee's torque sensor dead, which the controller cannot tell from a limp motor.
+STOPPED = {
+    "the stance knee limp in single support": ("motor_weak", "r_knee", 3.05),
+    "the knee limp in double support": ("motor_weak", "r_knee", 2.85),
+    "the stance knee's torque sensor dead": ("torque_dropout", "r_knee", 3.05),
+}
+
+
+@pytest.mark.parametrize("case", list(STOPPED))
+def test_a_motor_the_walk_cannot_go_on_with_ends_in_a_controlled_stop(case: str) -> None:
+    """Found within the monitor's ticks, no further step (the swing sole straight down),
+    then both soles flat, the pelvis up and the CoM still for 1 s: never a fall or an
+    exception."""
+    kind, target, start = STOPPED[case]
+    fault = {"kind": kind, "target": target, "start": start, "duration": 3.0}
     result, metrics, _ = simulate_scenario(
-        load_scenario(WALK).replace(duration=4.5, faults=[fault])
+        load_scenario(WALK).replace(duration=start + 1.9, faults=[fault])
     )
-    assert metrics["outcome"]["error"] is None
-    assert metrics["faults"][0]["ticks_acted"] > 0
+    assert metrics["outcome"]["error"] is None and not metrics["outcome"]["fell"]
+    assert 0.0 <= metrics["faults"][0]["detected_after"] <= 0.01  # 5 ticks, a 10 ms sample
+    stop = metrics["stop"]
+    assert stop["stopped"] and stop["held_for"] >= 1.0
+    assert start < stop["stopping_at"] <= start + 0.01
+    assert metrics["diagnostics"]["steps_done"]["max"] <= 1  # the swing of 3.02 s at most
+    trace = result.trace
+    after = trace.t >= stop["held_from"]
+    assert trace.foot_contact[after].all()

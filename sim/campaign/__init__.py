@@ -3,7 +3,8 @@
 A campaign spec (TOML; its keys and an example: ``docs/campaigns.md``) names scenario
 files, wearers, controllers, seeds and sweeps; every combination is one task (scenario x
 wearer x controller x sweep values x seed), or, with a ``[threshold]`` table, one
-push-threshold search (:mod:`sim.threshold`). The package's parts:
+push-threshold search (:mod:`sim.threshold`), or, with a ``[fault_grid]`` table, one run
+per phase, fault and severity (:mod:`sim.fault_grid`). The package's parts:
 
 - :mod:`sim.campaign.spec`: :class:`CampaignSpec`, its parsing and validation (a bad spec
   raises :class:`CampaignError` before anything runs), and the :class:`Task` list;
@@ -20,6 +21,7 @@ from sim.campaign.spec import (
     CampaignSpec,
     Sweep,
     Task,
+    fault_tasks,
     load_campaign,
     parse_campaign,
     tasks,
@@ -33,6 +35,7 @@ __all__ = [
     "Sweep",
     "Task",
     "code_version",
+    "fault_tasks",
     "load_campaign",
     "load_results",
     "parse_campaign",

@@ -33,11 +33,19 @@ if TYPE_CHECKING:
 
 REPO = Path(__file__).resolve().parents[2]
 # The simulator's modules and folders around a run, not in it (the campaign machinery,
-# the threshold bisection, the CLI, statistics, report and validation): they do not enter
-# the code version (paths relative to REPO).
+# the threshold bisection and the fault grid, the CLI, statistics, report and validation):
+# they do not enter the code version (paths relative to REPO).
 _NOT_RUN = {
     Path("sim", name)
-    for name in ("campaign", "cli.py", "report.py", "stats.py", "threshold.py", "validate.py")
+    for name in (
+        "campaign",
+        "cli.py",
+        "fault_grid.py",
+        "report.py",
+        "stats.py",
+        "threshold.py",
+        "validate.py",
+    )
 }
 # The libraries whose versions enter the code version.
 _LIBRARIES = ("mujoco", "numpy", "numba", "daqp", "qpsolvers", "osqp", "proxsuite", "scipy")
@@ -166,6 +174,7 @@ def write_index(out: Path, spec: CampaignSpec, all_tasks: list[Task], extra: dic
         "wearers": spec.wearers,
         "sweeps": [dataclasses.asdict(s) for s in spec.sweeps],
         "threshold": dataclasses.asdict(spec.threshold) if spec.threshold else None,
+        "fault_grid": dataclasses.asdict(spec.fault_grid) if spec.fault_grid else None,
         "tasks": [{"key": t.key, "labels": t.labels} for t in all_tasks],
     } | extra
     write_atomic(out / "campaign.json", (json.dumps(index, indent=2) + "\n").encode())

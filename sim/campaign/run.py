@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from sim.campaign import cache
 from sim.campaign.executors import Executor
-from sim.campaign.spec import CampaignSpec, Task, _task, tasks, threshold_searches
+from sim.campaign.spec import CampaignSpec, Task, _task, fault_tasks, tasks, threshold_searches
 from sim.threshold import Search, next_force, pushed
 
 
@@ -121,6 +121,8 @@ def run_campaign(
     runs.mkdir(parents=True, exist_ok=True)
     version = cache.code_version()
     base = tasks(spec, version)
+    if spec.fault_grid is not None:
+        base = fault_tasks(spec, base, version)
     plan = _Bisection(spec, base, version) if spec.threshold else _Grid(spec, base)
     history = cache.invocations(out)
     commit = cache.source_commit()  # the code that runs, not the tree at the end

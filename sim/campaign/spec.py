@@ -3,7 +3,8 @@
 A spec's keys and an example are in ``docs/campaigns.md``. Every check happens before
 anything runs: :func:`parse_campaign` builds and validates every task's scenario
 (:mod:`sim.scenario`) and, for a push-threshold campaign, every search
-(:mod:`sim.threshold`); a problem raises :class:`CampaignError` with one line naming the
+(:mod:`sim.threshold`), for a fault campaign every fault run (:mod:`sim.fault_grid`); a
+problem raises :class:`CampaignError` with one line naming the
 key and what was expected.
 """
 
@@ -18,6 +19,7 @@ from typing import Any
 
 from coex_ctrl.wearer import study_wearers
 from sim.campaign.cache import code_version, task_key
+from sim.fault_grid import FaultGrid, FaultGridError, fault_runs, parse_fault_grid
 from sim.scenario import (
     ControllerSection,
     ScenarioError,
@@ -28,7 +30,7 @@ from sim.scenario import (
 )
 from sim.threshold import Search, ThresholdError, ThresholdSpec, parse_threshold, searches
 
-ANALYSES = ("paper", "push_threshold", "none")
+ANALYSES = ("paper", "push_threshold", "faults", "none")
 MAX_TASKS = 100_000  # runs one spec may make (each is a simulation of seconds to minutes)
 CONTROLLERS = tuple(dataclasses.fields(ControllerSection)[0].metadata["choices"])
 _SEED = {f.name: f for f in dataclasses.fields(SensorsSection)}["seed"].metadata
@@ -55,7 +57,8 @@ class CampaignSpec:
         name: campaign name (default: the spec file's stem).
         description: free text.
         analysis: the report's statistics, ``"paper"`` (the paper's ANOVA and pairwise
-            tests), ``"push_threshold"`` (the threshold searches) or ``"none"``.
+            tests), ``"push_threshold"`` (the threshold searches), ``"faults"`` (the
+            fault grid's verdicts) or ``"none"``.
         scenarios: scenario file path -> its parsed TOML data.
         wearers: study wearer ids (or ``"nominal"``).
         controllers: controller names (``"zif"``, ``"bac"``, ``"cmc"``, ...).
@@ -65,6 +68,8 @@ class CampaignSpec:
         sweeps: grid over scenario keys (their product).
         threshold: the push-threshold searches (:mod:`sim.threshold`), with
             ``analysis = "push_threshold"``; None otherwise.
+        fault_grid: the fault runs (:mod:`sim.fault_grid`), with ``analysis = "faults"``;
+            None otherwise.
     """
 
     name: str
@@ -78,6 +83,7 @@ class CampaignSpec:
     set: dict[str, Any] = field(default_factory=dict)
     sweeps: list[Sweep] = field(default_factory=list)
     threshold: ThresholdSpec | None = None
+    fault_grid: FaultGrid | None = None
 
 
 @dataclass(frozen=True)
@@ -108,6 +114,7 @@ _KEYS = {
     "set": "a table of scenario keys",
     "sweep": "a list of [[sweep]] tables with key and values",
     "threshold": 'the push-threshold table (with analysis = "push_threshold")',
+    "fault_grid": 'the fault grid table (with analysis = "faults")',
 }
 
 
@@ -225,9 +232,14 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         raise CampaignError(
             'threshold: a [threshold] table goes with analysis = "push_threshold", and only there'
         )
+    if (analysis == "faults") != ("fault_grid" in data):
+        raise CampaignError(
+            'fault_grid: a [fault_grid] table goes with analysis = "faults", and only there'
+        )
     try:
         threshold = parse_threshold(data["threshold"]) if "threshold" in data else None
-    except ThresholdError as err:
+        grid = parse_fault_grid(data["fault_grid"]) if "fault_grid" in data else None
+    except (ThresholdError, FaultGridError) as err:
         raise CampaignError(str(err)) from None
     spec = CampaignSpec(
         name=str(data.get("name", name)),
@@ -241,18 +253,22 @@ def parse_campaign(data: dict, base: Path, name: str = "campaign") -> CampaignSp
         set=_flatten(sets),
         sweeps=_sweeps(data),
         threshold=threshold,
+        fault_grid=grid,
     )
     count = len(scenarios) * len(spec.controllers) * len(spec.wearers) * len(spec.seeds)
+    count *= 1 if grid is None else grid.runs_per_task
     for sweep in spec.sweeps:
         count *= len(sweep.values)
     if count > MAX_TASKS:
         raise CampaignError(
             f"the spec makes {count} runs (scenarios x sweep values x controllers x wearers "
-            f"x seeds); expected at most {MAX_TASKS}"
+            f"x seeds, x fault runs); expected at most {MAX_TASKS}"
         )
     base = tasks(spec)  # every task's scenario must be valid before anything runs
     if threshold is not None:
         threshold_searches(spec, base)  # and every search's push time
+    if grid is not None:
+        fault_tasks(spec, base)  # and every fault run's scenario
     return spec
 
 
@@ -333,4 +349,28 @@ def threshold_searches(spec: CampaignSpec, base: list[Task]) -> list[Search]:
             out += searches(spec.threshold, task.labels, task.scenario, gait)
         except ValueError as err:
             raise CampaignError(f"{task.labels['scenario']}: {err}") from None
+    return out
+
+
+def fault_tasks(spec: CampaignSpec, base: list[Task], version: str | None = None) -> list[Task]:
+    """Every run of a fault campaign: each task's runs of the fault grid
+    (:func:`sim.fault_grid.fault_runs`), validated.
+
+    Raises:
+        CampaignError: a run whose scenario is not valid (a target the robot lacks), or a
+            step the plan does not have, naming the task.
+    """
+    from sim.experiment import gait_parameters
+
+    version = code_version() if version is None else version
+    out = []
+    for task in base:
+        where = ", ".join(f"{k} = {shown(v)}" for k, v in task.labels.items())
+        gait = gait_parameters(parse_scenario(task.scenario, task.scenario["name"]))
+        try:
+            runs = fault_runs(spec.fault_grid, task.labels, task.scenario, gait)
+        except ValueError as err:
+            raise CampaignError(f"{where}: {err}") from None
+        for k, (data, labels) in enumerate(runs):
+            out.append(_task(labels, data, version, f"{where}, fault run {k}"))
     return out
