@@ -84,6 +84,7 @@ def _summary(metrics: dict, outputs, wearer: str) -> None:
         ("controller", metrics["info"]["controller"]),
         ("simulated", f"{o['t_end']:.2f} s of {o['duration']:.2f} s"),
         ("fell", f"at {o['t_fall']:.2f} s: {o['fall_reason']}" if o["fell"] else "no"),
+        *_fault_rows(metrics),
         ("x_ZMP p2p", _fmt(s["zmp_x_p2p"], "m")),
         ("y_ZMP p2p", _fmt(s["zmp_y_p2p"], "m")),
         ("pitch rate p2p", _fmt(s["pitch_rate_p2p"], "rad/s")),
@@ -95,6 +96,21 @@ def _summary(metrics: dict, outputs, wearer: str) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
+
+
+def _fault_rows(metrics: dict) -> list[tuple[str, str]]:
+    """The summary's rows of each fault (when the controller flagged it) and the stop."""
+    rows = []
+    for f in metrics.get("faults", []):
+        flagged = f["detected_after"]
+        when = "never flagged" if flagged is None else f"flagged after {flagged:.3f} s"
+        rows.append((f"{f['kind']} {f['target']}", f"from {f['start']:g} s, {when}"))
+    stop = metrics.get("stop")
+    if stop and stop["stopping_at"] is not None:
+        held = f"held {stop['held_for']:.2f} s" if stop["held_from"] is not None else "not held"
+        verdict = "a controlled stop" if stop["stopped"] else "not settled"
+        rows.append(("stop", f"from {stop['stopping_at']:.2f} s, {held}: {verdict}"))
+    return rows
 
 
 def _fmt(value: float | None, unit: str) -> str:

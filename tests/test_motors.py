@@ -1,6 +1,7 @@
 """The motor monitor (coex_ctrl.motors): a motor is failed after ``ticks`` consecutive
-ticks short of its command by more than the share and floor, never on shorter or smaller
-shortfalls, and its capacity is the largest torque it delivered meanwhile."""
+ticks short of its commands by more than the share and floor, never on shorter or smaller
+shortfalls or on a measurement as old as the lag, and its capacity is the largest torque
+it delivered meanwhile."""
 
 from __future__ import annotations
 
@@ -56,10 +57,21 @@ def test_a_shortfall_must_last_its_ticks_in_a_row() -> None:
     assert _run(MotorMonitor(LIMIT, ticks=3), commanded, np.array([-10.0, 0.0, 0.0]), 3)[-1]
 
 
+def test_a_measurement_as_old_as_the_lag_is_not_short() -> None:
+    """A torque ramping up, measured two ticks late (a sensor delay): within ``lag`` = 2
+    the measurement matches an earlier command; with no lag it is short."""
+    commands = [np.array([2.0 * k, 0.0, 0.0]) for k in range(40)]
+    for lag, fails in ((2, False), (0, True)):
+        monitor = MotorMonitor(LIMIT, ticks=3, share=0.05, floor=1.0, lag=lag)
+        for k in range(2, 40):
+            monitor.update(0.001 * k, commands[k], commands[k - 2])
+        assert monitor.failed[0] == fails
+
+
 def test_nothing_to_compare_and_bad_settings() -> None:
     monitor = MotorMonitor(LIMIT)
     assert not monitor.update(0.0, None, np.zeros(3))
     assert not monitor.update(0.0, np.zeros(3), None)
-    for bad in ({"ticks": 0}, {"share": 1.0}, {"share": -0.1}, {"floor": -1.0}):
+    for bad in ({"ticks": 0}, {"share": 1.0}, {"share": -0.1}, {"floor": -1.0}, {"lag": -1}):
         with pytest.raises(ValueError, match="expected ticks >= 1"):
             MotorMonitor(LIMIT, **bad)

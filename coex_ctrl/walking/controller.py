@@ -104,10 +104,11 @@ class WalkingConfig:
             straightens at the liftoff, took the CoM level's freedom in single support
             (docs/experiments/033-planned-momentum.md).
         max_delay: longest wait for a late touchdown before the contact is forced, s.
-        motor_ticks, motor_share, motor_floor: a motor that delivers less than its command
-            by more than ``motor_share`` of it plus ``motor_floor`` (N m) on ``motor_ticks``
-            consecutive ticks has failed (:class:`coex_ctrl.motors.MotorMonitor`); the
-            stack then keeps to what it still delivers.
+        motor_ticks, motor_share, motor_floor, motor_lag: a motor that delivers less than
+            each of its last ``motor_lag + 1`` commands by more than ``motor_share`` of it
+            plus ``motor_floor`` (N m) on ``motor_ticks`` consecutive ticks has failed
+            (:class:`coex_ctrl.motors.MotorMonitor`); the stack then keeps to what it
+            still delivers.
         motor_stop: a failed motor that delivers less than this share of its limit stops
             the walk: no further liftoff, the swing sole (if any) lands, and from the tick
             both soles report contact the balance controller holds the robot in double
@@ -152,6 +153,7 @@ class WalkingConfig:
     motor_ticks: int = 5
     motor_share: float = 0.2
     motor_floor: float = 5.0
+    motor_lag: int = 2
     motor_stop: float = 0.25
     preview_time: float = 1.6
     mu: float = 0.7
@@ -229,7 +231,7 @@ class WalkingController:
         )
         self.fallback = SafeFallback(model, q_posture)
         self.motors = MotorMonitor(
-            model.tau_limit, cfg.motor_ticks, cfg.motor_share, cfg.motor_floor
+            model.tau_limit, cfg.motor_ticks, cfg.motor_share, cfg.motor_floor, cfg.motor_lag
         )
         self.stop_at: float | None = None
         self.balance: BalanceController | None = None
