@@ -208,6 +208,7 @@ def _check(args: argparse.Namespace) -> int:
                     f"{path}: a valid scenario, {s.name!r}: {s.duration:g} s, wearer "
                     f"{wearer_label(s.wearer)}, controller {s.controller.name}, "
                     f"{len(s.all_pushes())} pushes"
+                    + (f", faults: {len(s.all_faults())}" if s.faults else "")
                 )
         except (ScenarioError, CampaignError) as err:
             print(f"coex-sim check: {err}", file=sys.stderr)

@@ -10,6 +10,8 @@
 A :class:`reference.Case` carries the MuJoCo model, the Pinocchio and MuJoCo references, a fixed
 list of random states (same for every test: ``SEED``) and, lazily, our ``RobotModel``,
 so the reference-agreement tests run even before the implementation imports.
+
+``settled`` is the simulated world standing, its feet loaded (the sensor and fault tests).
 """
 
 from __future__ import annotations
@@ -60,3 +62,20 @@ def case(request: pytest.FixtureRequest, random_tree_path: Path) -> Case:
 def rng() -> np.random.Generator:
     """A generator with the fixed seed: every test draws the same numbers on every run."""
     return np.random.default_rng(SEED)
+
+
+@pytest.fixture(scope="module")
+def settled():
+    """Wearer 2 standing in the simulated world, joints held by a stiff PD for 0.5 s so
+    the feet are loaded (the sensor and fault tests)."""
+    from coex_ctrl.wearer import study_wearer
+    from sim.world import build_world, standing_pose
+
+    world = build_world(study_wearer(2))
+    q0 = standing_pose(world.robot)
+    world.reset(q0)
+    m, d = world.model, world.data
+    for _ in range(500):
+        d.ctrl[:] = 3000.0 * (q0[7:] - d.qpos[7:]) - 100.0 * d.qvel[6:] + d.qfrc_bias[6:]
+        mujoco.mj_step(m, d)
+    return world

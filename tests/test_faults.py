@@ -11,28 +11,14 @@ import numpy as np
 import pytest
 
 from coex_ctrl.interface import Command, State
-from coex_ctrl.wearer import study_wearer
 from sim.experiment import simulate_scenario
 from sim.faults import Fault, FaultInjector
 from sim.runner import RunConfig, run
 from sim.scenario import ScenarioError, load_scenario, parse_scenario
 from sim.sensors import SensorConfig, Sensors
-from sim.world import build_world, robot_motor_joints, standing_pose
+from sim.world import robot_motor_joints, standing_pose
 
 WALK = Path(__file__).resolve().parent.parent / "scenarios" / "walk.toml"
-
-
-@pytest.fixture(scope="module")
-def settled():
-    """Wearer 2 standing, joints held by a stiff PD for 0.5 s so the feet are loaded."""
-    world = build_world(study_wearer(2))
-    q0 = standing_pose(world.robot)
-    world.reset(q0)
-    m, d = world.model, world.data
-    for _ in range(500):
-        d.ctrl[:] = 3000.0 * (q0[7:] - d.qpos[7:]) - 100.0 * d.qvel[6:] + d.qfrc_bias[6:]
-        mujoco.mj_step(m, d)
-    return world
 
 
 def _scenario(**fault) -> dict:

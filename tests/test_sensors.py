@@ -12,19 +12,6 @@ from sim.sensors import SensorConfig, Sensors, foot_contacts, zmp_on_ground
 from sim.world import build_world, standing_pose
 
 
-@pytest.fixture(scope="module")
-def settled():
-    """Wearer 2 standing, joints held by a stiff PD for 0.5 s so the feet are loaded."""
-    world = build_world(study_wearer(2))
-    q0 = standing_pose(world.robot)
-    world.reset(q0)
-    m, d = world.model, world.data
-    for _ in range(500):
-        d.ctrl[:] = 3000.0 * (q0[7:] - d.qpos[7:]) - 100.0 * d.qvel[6:] + d.qfrc_bias[6:]
-        mujoco.mj_step(m, d)
-    return world
-
-
 def _sensors(world, **cfg) -> Sensors:
     return Sensors(world.model, world.foot_geoms, world.sole_sites, SensorConfig(**cfg))
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from coex_ctrl import hqp, kinematics
 from coex_ctrl.contacts import FlatFootContact
-from coex_ctrl.controller import BalanceConfig, BalanceController, SafeFallback, check_state
+from coex_ctrl.controller import SafeFallback, check_state
 from coex_ctrl.feedback import Feedback, FeedbackSignals, make_feedback
 from coex_ctrl.gains import Gains, check_solver
 from coex_ctrl.gait import (
@@ -34,13 +34,13 @@ from coex_ctrl.gait import (
 )
 from coex_ctrl.interface import Command, State
 from coex_ctrl.model import RobotModel
-from coex_ctrl.motors import MotorMonitor
 from coex_ctrl.wbc import WholeBodyQP
 
 from .phases import PHASES, SOLE, PhaseMachine, swing_path
 from .planned_momentum import PlannedMomentum
 from .references import GaitReferences
 from .stack import Support, WalkingTasks, walking_levels
+from .stop import ControlledStop
 
 __all__ = ["WalkingConfig", "WalkingController"]
 
@@ -174,11 +174,10 @@ class WalkingController:
     shortened by ``SHORTENING`` until they can, at most ``MAX_SHORTENINGS`` times
     (docs/experiments/034-planned-height-and-hip-torque.md).
 
-    The motors are watched every tick (:class:`coex_ctrl.motors.MotorMonitor`, on the
-    measured joint torques): a failed motor's limit in the stack becomes what it still
-    delivers, and one that delivers less than ``motor_stop`` of its own stops the walk (a
-    controlled stop, :class:`WalkingConfig`). The diagnostics ``motor_failed`` (nv - 6,
-    1 where a motor has failed) and ``stopping`` (1 from the stop on) say so.
+    The motors are watched every tick: a failed motor's limit in the stack becomes what it
+    still delivers, and one that delivers less than ``motor_stop`` of its own stops the
+    walk (:class:`coex_ctrl.walking.stop.ControlledStop`; the diagnostics
+    ``motor_failed`` and ``stopping`` say so).
 
     Args:
         model: the controller's model (of the exo and the wearer it assumes).
@@ -194,9 +193,7 @@ class WalkingController:
         stance_height: the CoM's height above the soles the walk is planned at (the
             posture's), m.
         momentum: the planned walk's momentum.
-        motors: the motor monitor.
-        stop_at: when the walk began to stop, s (None: it walks).
-        balance: the controller holding the robot after the stop (None before).
+        stop: the motors watched and the controlled stop.
     """
 
     def __init__(
@@ -230,12 +227,7 @@ class WalkingController:
             budget=cfg.budget,
         )
         self.fallback = SafeFallback(model, q_posture)
-        self.motors = MotorMonitor(
-            model.tau_limit, cfg.motor_ticks, cfg.motor_share, cfg.motor_floor, cfg.motor_lag
-        )
-        self.stop_at: float | None = None
-        self.balance: BalanceController | None = None
-        self._commanded: np.ndarray | None = None  # the last tick's torques
+        self.stop = ControlledStop(model, self.q_posture, cfg)
         q_standing = np.concatenate(([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], self.q_posture))
         standing = kinematics.compute(model, q_standing, np.zeros(model.nv), list(SOLE.values()))
         self.stance_height = float(
@@ -361,12 +353,9 @@ class WalkingController:
         raises :class:`coex_ctrl.controller.SafeStopError` on a non-finite state.
         """
         check_state(state, self.model)
-        self._watch_motors(state)
-        if self.stop_at is not None and all(
-            state.feet[f].contact or (self.phases is not None and self.phases.suspect[f])
-            for f in SOLE.values()
-        ):
-            return self._hold(state)
+        self.stop.watch(state, self.wbc)
+        if self.stop.holding(state, self.phases):
+            return self.stop.hold(state, self.wbc, self.phases)
         cfg = self.config
         t0 = time.perf_counter()
         kin = kinematics.compute(self.model, state.q, state.v, list(self.wbc.frames))
@@ -381,7 +370,7 @@ class WalkingController:
             if dx != 0.0:
                 references.move_footprints(phases.plan, dx)
             self._swing = None
-        if self.stop_at is not None and not phases.stopped:
+        if self.stop.at is not None and not phases.stopped:
             phases.stop(kin)
         if cfg.step_adaptation and phases.swinging is not None and not phases.stopped:
             self._adapt_step(state, kin, tau_plan)
@@ -437,7 +426,7 @@ class WalkingController:
             "plan_offset": references.plan_offset,
             "plan_rate": phases.rate,
             "ft_suspect": np.array([float(phases.suspect[f]) for f in SOLE.values()]),
-            **self._motor_diagnostics(),
+            **self.stop.diagnostics(),
             "dcm_error": kin.com[:2]
             + (kin.J_com[:2] @ state.v) / references.omega
             - references.xi(),
@@ -455,46 +444,5 @@ class WalkingController:
         }
         for name, r in zip(result.level_names, result.hqp.residuals, strict=True):
             diagnostics[f"residual_{name}"] = r.equality
-        self._commanded = tau.copy()
+        self.stop.sent(tau)
         return Command(tau, diagnostics)
-
-    def _watch_motors(self, state: State) -> None:
-        """Compare the last tick's torques with the measured ones; a motor found failed
-        bounds the stack's torques by what it delivers, and one below ``motor_stop`` of
-        its limit starts the stop."""
-        motors = self.motors
-        if not motors.update(state.t, self._commanded, state.tau):
-            return
-        self.wbc.tau_limit = np.minimum(self.wbc.tau_limit, motors.capacity)
-        if self.balance is not None:
-            self.balance.wbc.tau_limit = self.wbc.tau_limit.copy()
-        weak = motors.failed & (motors.capacity < self.config.motor_stop * motors.tau_limit)
-        if self.stop_at is None and weak.any():
-            self.stop_at = state.t
-
-    def _hold(self, state: State) -> Command:
-        """The stopped walk's tick: both soles down, the balance controller holds the robot
-        (made at the first such tick, from the walk's posture and gains)."""
-        cfg = self.config
-        if self.balance is None:
-            self.balance = BalanceController(
-                self.model,
-                self.q_posture,
-                BalanceConfig(cfg.gains, cfg.mu, cfg.solver, cfg.dt, cfg.budget),
-            )
-            self.balance.wbc.tau_limit = self.wbc.tau_limit.copy()
-        command = self.balance.step(state)
-        self._commanded = np.array(command.tau, dtype=float)
-        diagnostics = {
-            **command.diagnostics,
-            **self._motor_diagnostics(),
-            "phase": PHASES["double"],
-            "steps_done": 0 if self.phases is None else self.phases.step_index,
-        }
-        return Command(command.tau, diagnostics)
-
-    def _motor_diagnostics(self) -> dict[str, float | np.ndarray]:
-        return {
-            "motor_failed": self.motors.failed.astype(float),
-            "stopping": float(self.stop_at is not None),
-        }
