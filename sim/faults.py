@@ -47,7 +47,14 @@ import numpy as np
 
 from sim.trace import FOOT_SITES, Trace
 
-__all__ = ["KINDS", "Fault", "FaultInjector", "fault_metrics", "fault_targets"]
+__all__ = [
+    "KINDS",
+    "Fault",
+    "FaultInjector",
+    "fault_metrics",
+    "fault_targets",
+    "flagged_by_controller",
+]
 
 SENSOR_KINDS = ("ft_dropout", "ft_freeze")
 JOINT_KINDS = ("encoder_freeze", "torque_dropout", "motor_weak")
@@ -179,6 +186,21 @@ class FaultInjector:
         return any(self.acting[k] for k, f in enumerate(self.faults) if f.kind == "tick_overrun")
 
 
+def flagged_by_controller(kind: str, target: str, trace: Trace) -> np.ndarray:
+    """(N,) whether the controller flags ``target`` at each sample: its sole's sensor
+    suspect (``ft_suspect``) for a sensor fault, its motor failed (``motor_failed``) for a
+    weak motor or a dead torque sensor; all False for the other kinds or without the
+    diagnostic (module docstring)."""
+    flags, column = None, 0
+    if kind in SENSOR_KINDS:
+        flags, column = trace.diagnostics.get("ft_suspect"), FOOT_SITES.index(target)
+    elif kind in MOTOR_FLAGGED:
+        flags, column = trace.diagnostics.get("motor_failed"), trace.joint_names.index(target)
+    if flags is None:
+        return np.zeros(len(trace.t), dtype=bool)
+    return flags[:, column] == 1.0
+
+
 def fault_metrics(
     faults: Sequence[Fault], ticks: np.ndarray, dt: float, trace: Trace
 ) -> list[dict]:
@@ -199,16 +221,7 @@ def fault_metrics(
             "ticks_acted": int(n),
             "time_acted": float(n * dt),
         }
-        flagged = np.zeros(len(trace.t), dtype=bool)
-        if f.kind in SENSOR_KINDS:
-            flags = trace.diagnostics.get("ft_suspect")
-            if flags is not None:
-                flagged = flags[:, FOOT_SITES.index(f.target)] == 1.0
-        elif f.kind in MOTOR_FLAGGED:
-            flags = trace.diagnostics.get("motor_failed")
-            if flags is not None:
-                flagged = flags[:, trace.joint_names.index(f.target)] == 1.0
-        flagged &= trace.t >= f.start - 1e-9
+        flagged = flagged_by_controller(f.kind, f.target, trace) & (trace.t >= f.start - 1e-9)
         entry["detected_after"] = (
             float(trace.t[np.argmax(flagged)] - f.start) if flagged.any() else None
         )

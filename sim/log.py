@@ -34,7 +34,10 @@ Entity tree::
     plots/torso/pitch_rate           Scalars, rad/s
     plots/tau/<joint>/{tau,tau_cmd}  Scalars: applied and commanded torque, N m
     plots/foot_force/<site>          Scalars: normal (world z) force on the foot, N
-    plots/faults/<k>_<name>          Scalars: 1 where fault k of the run acted, else 0
+    plots/faults/<k>_<name>/acting   Scalars: 1 where fault k of the run acted, else 0
+    plots/faults/<k>_<name>/flagged  Scalars: 1 where the controller flagged its target
+                                     (sim.faults.flagged_by_controller)
+    plots/faults/stopping            Scalars: 1 from the controller's stop on
     plots/diagnostics/<name>         Scalars, for an (N,) diagnostic
     plots/diagnostics/<name>/<j>     Scalars, column j of an (N, k) diagnostic (trailing
                                      dimensions flattened in C order)
@@ -60,6 +63,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.error_utils import catch_and_log_exceptions
 
+from sim.faults import flagged_by_controller
 from sim.trace import FOOT_SITES, Trace
 
 __all__ = ["APPLICATION_ID", "FORCE_SCALE", "write_rrd"]
@@ -348,7 +352,11 @@ def _log_series(
     palette = _palette(len(trace.fault_names))
     for k, name in enumerate(trace.fault_names):
         entity = f"plots/faults/{k}_{_entity_name(name, 'fault')}"
-        series(entity, trace.faults[idx, k], name, palette[k])
+        series(f"{entity}/acting", trace.faults[idx, k], name, palette[k])
+        flagged = flagged_by_controller(*name.split(" ", 1), trace).astype(float)
+        series(f"{entity}/flagged", flagged[idx], f"{name} flagged", _light(palette[k]))
+    if trace.fault_names and "stopping" in trace.diagnostics:
+        series("plots/faults/stopping", trace.diagnostics["stopping"][idx], "stopping", _BLUE)
     for name, data in diagnostics.items():
         entity = f"plots/diagnostics/{_entity_name(name, 'unnamed')}"
         if data.ndim == 1:

@@ -15,6 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+import rerun as rr
 import rerun_bindings
 from rerun.chunk import RrdReader
 
@@ -186,6 +187,27 @@ def test_expected_entities(written: Path, trace: Trace) -> None:
     assert "Capsules3D:radii" in content.components["/world/bodies/l_thigh/l_thigh"]
     assert "Cylinders3D:lengths" in content.components["/world/bodies/l_sea_knee/l_sea_knee"]
     assert not any("floor" in e for e in entities), "planes are not logged"
+
+
+def test_a_faults_window_its_flag_and_the_stop(
+    tmp_path: Path, trace: Trace, mj_model: mujoco.MjModel
+) -> None:
+    """Each fault's acting and flagged series (the controller's flag of its target), and
+    the stop, under plots/faults, one row per sample."""
+    n, joint = len(trace), trace.joint_names[2]
+    acting = ((trace.t >= 0.2) & (trace.t < 0.4)).astype(float)
+    failed = np.zeros((n, len(trace.joint_names)))
+    failed[trace.t >= 0.25, 2] = 1.0
+    faulty = dataclasses.replace(
+        trace,
+        faults=acting[:, None],
+        fault_names=[f"motor_weak {joint}"],
+        diagnostics=trace.diagnostics | {"motor_failed": failed, "stopping": failed[:, 2]},
+    )
+    content = Content(write_rrd(tmp_path / "faults.rrd", faulty, mj_model))
+    entity = f"/plots/faults/0_{rr.escape_entity_path_part(f'motor_weak {joint}')}"
+    for series in (f"{entity}/acting", f"{entity}/flagged", "/plots/faults/stopping"):
+        assert content.rows[series] == n, series
 
 
 def test_time_series_have_one_row_per_sample(written: Path, trace: Trace) -> None:
