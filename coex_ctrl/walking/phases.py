@@ -31,9 +31,12 @@ Double support, left support, right support, on a footstep plan run in *plan tim
 - **A suspect sensor.** When that happens while no sole's sensor reports contact, the
   sensors cannot all be right (nothing would carry the robot): the sole is held and its
   sensor is suspect (:attr:`PhaseMachine.suspect`), and a suspect sensor is not believed
-  off the ground until it reports contact again. So is the sensor of a swing sole whose
-  touchdown was forced after ``max_delay`` with the sole, by the kinematics, within
-  ``SUSPECT_HEIGHT`` of the floor (docs/experiments/041-dead-foot-sensor.md).
+  off the ground until it has reported contact for ``TRUST_TIME`` without a break (a
+  sensor that drops readings now and then stays suspect through the double support that
+  follows, where the other sole's contact would otherwise let its sole be released). So
+  is the sensor of a swing sole whose touchdown was forced after ``max_delay`` with the
+  sole, by the kinematics, within ``SUSPECT_HEIGHT`` of the floor
+  (docs/experiments/041-dead-foot-sensor.md).
 - **A stop.** :meth:`PhaseMachine.stop` ends the walk where it is: no further liftoff (a
   sole being released for one is taken back), and a swinging sole comes straight down
   from where it is at ``descent_speed``, its first contact its touchdown
@@ -58,6 +61,7 @@ __all__ = ["PHASES", "SOLE", "PhaseMachine", "PhaseTiming", "swing_path"]
 
 SOLE = {"left": "l_sole", "right": "r_sole"}
 SUSPECT_HEIGHT = 0.005  # m: a forced touchdown this close to the floor suspects the sensor
+TRUST_TIME = 0.05  # s of unbroken contact readings that clear a suspect sensor
 STOP_DEPTH = 0.01  # m: how far below the floor a stopping swing's target comes to rest
 PHASES = {"double": 0, "left": 1, "right": 2}  # the "phase" diagnostic's values
 
@@ -132,6 +136,7 @@ class PhaseMachine:
         self.swing_path: SwingTrajectory | None = None
         self.disagree = dict.fromkeys(SOLE.values(), 0)  # ticks the sensor contradicts
         self.suspect = dict.fromkeys(SOLE.values(), False)
+        self.agree = dict.fromkeys(SOLE.values(), 0)  # consecutive ticks the sensor read contact
         self.landed: dict[int, np.ndarray] = {}
         self.landing_error = np.nan
         self.stopped = False
@@ -228,10 +233,11 @@ class PhaseMachine:
         """Release a planned stance sole its sensor sees off the ground, and take it back
         once it touches again; each change needs ``sensor_ticks`` consecutive readings.
         A sensor that would release a sole while no sole reports contact is suspect, and
-        its sole held, until it reports contact again (module docstring)."""
+        its sole held, until it has reported contact for ``TRUST_TIME`` (module docstring)."""
         unloaded = not any(f.contact for f in state.feet.values())
         for sole in SOLE.values():
-            if state.feet[sole].contact:
+            self.agree[sole] = self.agree[sole] + 1 if state.feet[sole].contact else 0
+            if self.agree[sole] * self.config.dt >= TRUST_TIME - 1e-12:
                 self.suspect[sole] = False
         for side, sole in SOLE.items():
             if side == self.swinging or self.lifting(sole):
