@@ -279,7 +279,7 @@ def _figure(grid: FaultGrid, controllers: list[str], runs: dict, path: Path) -> 
     ax.set_yticks(range(len(rows)), [f"{c.kind} {c.target} {s:g}" for c, s in rows], fontsize=7)
     ax.set_xticks(
         [j * (width + 1) + (width - 1) / 2 for j in range(len(columns))],
-        [f"{p.replace('_', ' ')}\n{c.upper()}" for p, c in columns],
+        [f"{c.upper()}\n" + "\n".join(p.split("_")) for p, c in columns],
         fontsize=7,
     )
     handles = [
