@@ -20,6 +20,7 @@ from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
 from coex_ctrl.walking import WalkingConfig, WalkingController
+from coex_ctrl.walking.stepping import SteppingController
 from coex_ctrl.wearer import Wearer, custom_wearer, nominal_wearer, study_wearer
 from sim.faults import fault_metrics
 from sim.log import write_rrd
@@ -117,6 +118,8 @@ def build_controller(scenario: Scenario, model: RobotModel) -> Controller:
     if c.name in FEEDBACKS:
         walking = {k: v for k, v in asdict(scenario.gait).items() if k not in GAIT_PLAN_FIELDS}
         config = WalkingConfig(gait=gait_parameters(scenario), feedback=c.name, **walking, **common)
+        if c.stepping:
+            return SteppingController(model, q_ref, config, c.capture_margin)
         return WalkingController(model, q_ref, config)
     raise ValueError(f"unknown controller {c.name!r}")
 

@@ -46,6 +46,7 @@ from coex_ctrl.gains import DAMPED_SOLVERS, Gains
 from coex_ctrl.gait import GaitParameters
 from coex_ctrl.identification import IdentificationConfig
 from coex_ctrl.walking import WalkingConfig
+from coex_ctrl.walking.stepping import CAPTURE_MARGIN, MAX_CAPTURE_MARGIN
 from coex_ctrl.wearer import BREADTH_RANGE, HEIGHT_RANGE, MASS_RANGE, study_wearers
 from sim.disturbances import PAPER_PUSHES, Push
 from sim.faults import KINDS, Fault, fault_targets
@@ -126,6 +127,18 @@ class ControllerSection:
     mu: float = _f(
         _WALKING.mu, "balance, walking: friction coefficient the controller assumes", 0.05, 3.0
     )
+    stepping: bool = _f(
+        False,
+        "zif, bac, cmc with gait.n_steps = 0: a stance that steps when a push carries the"
+        " capture point out of the soles fore or aft (coex_ctrl.walking.stepping)",
+    )
+    capture_margin: float = _f(
+        CAPTURE_MARGIN,
+        "stepping: how far inside the soles' front and back edges the capture point may"
+        " reach before a step, m",
+        0.0,
+        MAX_CAPTURE_MARGIN,
+    )
 
 
 @dataclass(frozen=True)
@@ -153,7 +166,7 @@ class GaitSection:
     double_support_ratio: float = _f(
         _GAIT.double_support_ratio, "fraction of the step period in double support", 0.05, 0.95
     )
-    n_steps: int = _f(_GAIT.n_steps, "number of steps", 1, 1000)
+    n_steps: int = _f(_GAIT.n_steps, "number of steps (0: a stance)", 0, 1000)
     t_start: float = _f(_GAIT.t_start, "quiet double stance before the first step, s", 0.0, 100.0)
     first_swing: str = _f("left", "the foot that swings first", choices=("left", "right"))
     clearance: float = _f(_WALKING.clearance, "swing-foot height at mid-swing, m", 0.0, 0.2)
@@ -458,6 +471,13 @@ def _check_references(s: Scenario) -> None:
         raise ScenarioError(
             f"gait.swing_max: expected at least gait.swing_min ({g.swing_min:g} s), "
             f"got {g.swing_max:g}"
+        )
+    c = s.controller
+    if c.stepping and (c.name not in FEEDBACKS or g.n_steps != 0):
+        raise ScenarioError(
+            f"controller.stepping: a stance that steps is a walking controller "
+            f"{sorted(FEEDBACKS)} on a plan of no steps (gait.n_steps = 0; its steps are the "
+            f"recovery's), got controller.name {shown(c.name)} and gait.n_steps {g.n_steps}"
         )
     bodies = robot_body_names()
     for k, push in enumerate(s.pushes):

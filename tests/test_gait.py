@@ -230,7 +230,7 @@ def test_swing_lands_slowly_over_its_footprint():
         ("step_width", 0.0),
         ("step_period", 0.0),
         ("double_support_ratio", 1.0),
-        ("n_steps", 0),
+        ("n_steps", -1),
         ("n_steps", 2.5),
         ("t_start", -1.0),
         ("first_swing", "middle"),
@@ -239,6 +239,15 @@ def test_swing_lands_slowly_over_its_footprint():
 def test_gait_parameters_validation(field, value):
     with pytest.raises(ValueError, match=field):
         GaitParameters(**{field: value})
+
+
+def test_a_plan_of_no_steps_is_a_quiet_stance():
+    p = GaitParameters(n_steps=0, t_start=0.0)
+    plan = plan_footsteps(p, LEFT0, RIGHT0)
+    assert plan.steps == ()
+    phases = [(ph.kind, ph.t_begin, ph.t_end) for ph in plan.phases]
+    assert phases == [("double", 0.0, p.step_period)]
+    np.testing.assert_array_equal(plan.support_feet_at(10.0)["left"], LEFT0)
 
 
 def test_other_validation_errors():

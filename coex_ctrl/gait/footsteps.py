@@ -46,7 +46,7 @@ class GaitParameters:
             in [0.05, 0.5].
         step_period: duration of one step (double support + swing), s, in [0.2, 5].
         double_support_ratio: fraction of the step period in double support, in [0.05, 0.95].
-        n_steps: number of steps, in [1, 1000].
+        n_steps: number of steps, in [0, 1000] (0: a quiet stance).
         t_start: duration of the initial quiet double stance, s, in [0, 100].
         first_swing: the foot that swings first, "left" or "right".
     """
@@ -66,8 +66,8 @@ class GaitParameters:
         _check_range("step_period", self.step_period, 0.2, 5.0, "s")
         _check_range("double_support_ratio", self.double_support_ratio, 0.05, 0.95, "")
         if not isinstance(self.n_steps, int | np.integer) or isinstance(self.n_steps, bool):
-            raise ValueError(f"n_steps must be an integer in [1, 1000], got {self.n_steps!r}")
-        _check_range("n_steps", self.n_steps, 1, 1000, "")
+            raise ValueError(f"n_steps must be an integer in [0, 1000], got {self.n_steps!r}")
+        _check_range("n_steps", self.n_steps, 0, 1000, "")
         _check_range("t_start", self.t_start, 0.0, 100.0, "s")
         if self.first_swing not in SIDES:
             raise ValueError(f"first_swing must be 'left' or 'right', got {self.first_swing!r}")

@@ -194,6 +194,8 @@ class WalkingController:
             posture's), m.
         momentum: the planned walk's momentum.
         stop: the motors watched and the controlled stop.
+        origin: the clock at the plan's time 0, s (0: the plan's clock is the run's);
+            read at the first tick.
     """
 
     def __init__(
@@ -248,6 +250,7 @@ class WalkingController:
             if self.momentum.fit_error <= REACH_TOLERANCE:
                 break
             self.gait = replace(self.gait, step_length=self.gait.step_length * SHORTENING)
+        self.origin = 0.0
         self.phases: PhaseMachine | None = None
         self.references: GaitReferences | None = None
         self.tasks: WalkingTasks | None = None
@@ -268,7 +271,9 @@ class WalkingController:
         self.references = GaitReferences(
             plan, kin, self.model.gravity, cfg, self.momentum.zmp_offset, self.stance_height
         )
-        self.phases = PhaseMachine(plan, self.contacts, self.references.ground, cfg)
+        self.phases = PhaseMachine(
+            plan, self.contacts, self.references.ground, cfg, self.origin
+        )
         R = kin.rot["l_sole"]
         yaw = np.arctan2(R[1, 0], R[0, 0])
         c, s = np.cos(yaw), np.sin(yaw)
@@ -277,8 +282,8 @@ class WalkingController:
 
     def _plan(self, left: np.ndarray, right: np.ndarray) -> FootstepPlan:
         """The footstep plan from the soles ``left`` and ``right`` (world, m), its step
-        width their distance."""
-        width = float(np.linalg.norm((left - right)[:2]))
+        width the distance between their lines along x (a staggered stance's too)."""
+        width = abs(float(left[1] - right[1]))
         return plan_footsteps(replace(self.gait, step_width=width), left[:2], right[:2])
 
     def _adapt_step(self, state: State, kin: kinematics.Kinematics, tau: float) -> None:

@@ -1,7 +1,8 @@
 """The walking phase machine: which soles the stack holds, which one swings, and when.
 
 Double support, left support, right support, on a footstep plan run in *plan time*
-``τ = t - delay``, where ``delay`` grows while a late touchdown is awaited.
+``τ = t - origin - delay``, where ``origin`` is the clock at the plan's time 0 and
+``delay`` grows while a late touchdown is awaited.
 
 - **Liftoff.** A sole leaves the problem through its contact ramp: its normal-force bound
   falls from its sensed load to zero over ``ramp_time`` before the plan's liftoff (a sole
@@ -102,6 +103,7 @@ class PhaseMachine:
         contacts: the two soles' contacts, keyed by sole frame; the machine ramps them.
         ground: height of the floor under the initial soles, m.
         config: the walking configuration (:class:`PhaseTiming`'s fields).
+        origin: the clock at the plan's time 0, s.
 
     Attributes:
         delay: how far plan time lags the clock, s.
@@ -122,8 +124,10 @@ class PhaseMachine:
         contacts: dict[str, FlatFootContact],
         ground: float,
         config: PhaseTiming,
+        origin: float = 0.0,
     ) -> None:
         self.plan = plan
+        self.origin = origin
         self.contacts = contacts
         self.ground = ground
         self.config = config
@@ -151,7 +155,7 @@ class PhaseMachine:
         """Switch contacts and swing at time ``t`` (s); returns the plan time."""
         cfg = self.config
         self.delay += (1.0 - self.rate) * cfg.dt
-        tau = t - self.delay
+        tau = t - self.origin - self.delay
         steps = self.plan.steps
         if self.swinging is None and self.step_index < len(steps) and not self.stopped:
             step = steps[self.step_index]
@@ -176,7 +180,7 @@ class PhaseMachine:
             if late and not state.feet[sole].contact and waited < cfg.max_delay - 1e-12:
                 self.rate = 1.0
                 self.delay += cfg.dt  # the plan waits for the foot
-                tau = t - self.delay
+                tau = t - self.origin - self.delay
             near = np.linalg.norm(kin.pos[sole][:2] - step.position) <= cfg.touchdown_radius
             landed = state.feet[sole].contact and (late or (half and near) or self.stopped)
             if landed or (late and waited >= cfg.max_delay):

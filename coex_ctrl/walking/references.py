@@ -87,7 +87,7 @@ class GaitReferences:
         self.momentum_offset = momentum_offset
         left, right = kin.pos["l_sole"], kin.pos["r_sole"]
         self.y_mid = 0.5 * (left[1] + right[1])
-        self.half_width = 0.5 * float(np.linalg.norm((left - right)[:2]))
+        self.half_width = 0.5 * abs(float(left[1] - right[1]))
         self.ground = 0.5 * (left[2] + right[2])
         self.com_height = float(kin.com[2]) if height is None else self.ground + height
         self.omega = float(np.sqrt(-gravity[2] / (self.com_height - self.ground)))
