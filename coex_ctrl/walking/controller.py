@@ -271,9 +271,7 @@ class WalkingController:
         self.references = GaitReferences(
             plan, kin, self.model.gravity, cfg, self.momentum.zmp_offset, self.stance_height
         )
-        self.phases = PhaseMachine(
-            plan, self.contacts, self.references.ground, cfg, self.origin
-        )
+        self.phases = PhaseMachine(plan, self.contacts, self.references.ground, cfg, self.origin)
         R = kin.rot["l_sole"]
         yaw = np.arctan2(R[1, 0], R[0, 0])
         c, s = np.cos(yaw), np.sin(yaw)

@@ -142,7 +142,8 @@ class SteppingController:
         feet = [f for f in SOLE.values() if state.feet[f].contact] or list(SOLE.values())
         contact = self.walk.contacts[feet[0]]
         ends = [
-            kin.pos[f][0] + kin.rot[f][0, 0] * sx * contact.half_length
+            kin.pos[f][0]
+            + kin.rot[f][0, 0] * sx * contact.half_length
             + kin.rot[f][0, 1] * sy * contact.half_width
             for f in feet
             for sx in (-1.0, 1.0)
