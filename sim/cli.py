@@ -99,7 +99,8 @@ def _summary(metrics: dict, outputs, wearer: str) -> None:
 
 
 def _fault_rows(metrics: dict) -> list[tuple[str, str]]:
-    """The summary's rows of each fault (when the controller flagged it) and the stop."""
+    """The summary's rows of each fault (when the controller flagged it), the stop and
+    the stance's recovery steps."""
     rows = []
     for f in metrics.get("faults", []):
         flagged = f["detected_after"]
@@ -110,6 +111,13 @@ def _fault_rows(metrics: dict) -> list[tuple[str, str]]:
         held = f"held {stop['held_for']:.2f} s" if stop["held_from"] is not None else "not held"
         verdict = "a controlled stop" if stop["stopped"] else "not settled"
         rows.append(("stop", f"from {stop['stopping_at']:.2f} s, {held}: {verdict}"))
+    stepping = metrics.get("stepping")
+    if stepping:
+        n, first = stepping["recoveries"], stepping["first_at"]
+        plural = "recovery" if n == 1 else "recoveries"
+        steps = "no step" if not n else f"{n} {plural}, the first from {first:.2f} s"
+        again = "standing again" if stepping["standing_again"] else "not standing again"
+        rows.append(("stepping", f"{steps}; {again}"))
     return rows
 
 

@@ -28,7 +28,7 @@ from sim.metrics import compute_metrics, identification_metrics, write_metrics
 from sim.runner import RunConfig, RunResult, run
 from sim.scenario import Scenario, WearerSection
 from sim.sensors import SensorConfig
-from sim.stops import controlled_stop
+from sim.stops import controlled_stop, recoveries
 from sim.world import World, WorldConfig, build_world, standing_pose
 
 __all__ = [
@@ -156,7 +156,8 @@ def simulate_scenario(
 
     A controller exception does not raise: it is in the metrics' outcome. With faults
     the metrics have ``"faults"`` (:func:`sim.faults.fault_metrics`) and ``"stop"``
-    (:func:`sim.stops.controlled_stop`). With
+    (:func:`sim.stops.controlled_stop`); with ``controller.stepping``, ``"stepping"``
+    (:func:`sim.stops.recoveries`). With
     ``controller.model_wearer = "estimated"`` the metrics have ``"identification"``
     (:func:`sim.metrics.identification_metrics`).
     """
@@ -180,6 +181,8 @@ def simulate_scenario(
             scenario.all_faults(), result.fault_ticks, dt, result.trace
         )
         metrics["stop"] = controlled_stop(result.trace, result.outcome.fell)
+    if scenario.controller.stepping:
+        metrics["stepping"] = recoveries(result.trace, result.outcome.fell)
     if scenario.controller.model_wearer == "estimated" and len(result.trace):
         metrics["identification"] = identification_metrics(
             result.trace, world.robot.total_mass, tuple(scenario.uncertainty.upper_body_shift)

@@ -1,4 +1,5 @@
-"""The controlled stop, found in a run's trace.
+"""The controlled stop, and the stance regained after recovery steps, found in a run's
+trace.
 
 A controlled stop (the controller ended the walk on a fault and holds the robot) is held
 at a sample when both soles are flat on the floor (each carries at least
@@ -7,6 +8,10 @@ at a sample when both soles are flat on the floor (each carries at least
 slower than ``COM_SPEED``; it counts when it is held for ``HOLD`` or more up to the run's
 end, with no contact but the soles' (any other ends the run as a fall, ``sim.runner``).
 The controller says it is stopping by the diagnostic ``stopping`` (1 from the stop on).
+
+A stance that steps (:mod:`coex_ctrl.walking.stepping`) counts its recoveries in the
+diagnostic ``recoveries``; it stands again when it is held so over the run's last
+``HOLD`` without a fall.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import numpy as np
 
 from sim.trace import Trace
 
-__all__ = ["HOLD", "controlled_stop"]
+__all__ = ["HOLD", "controlled_stop", "held", "recoveries"]
 
 HOLD = 1.0  # s
 PELVIS_MIN = 0.5  # m
@@ -56,4 +61,18 @@ def controlled_stop(trace: Trace, fell: bool) -> dict:
         "held_from": held_from,
         "held_for": held_for,
         "stopped": bool(stopping.any() and not fell and held_for >= HOLD - 1e-9),
+    }
+
+
+def recoveries(trace: Trace, fell: bool) -> dict:
+    """The stance's steps: ``recoveries`` (how many started), ``first_at`` (s, the first
+    sample of the first one; None without) and ``standing_again``: no fall, and held (as a
+    stop is, :func:`held`) over the run's last ``HOLD``."""
+    counts = trace.diagnostics.get("recoveries")
+    n = 0 if counts is None or not np.isfinite(counts).any() else int(np.nanmax(counts))
+    last = trace.t >= trace.t[-1] - HOLD + 1e-9 if len(trace.t) else np.zeros(0, dtype=bool)
+    return {
+        "recoveries": n,
+        "first_at": float(trace.t[np.argmax(counts >= 1)]) if n else None,
+        "standing_again": bool(not fell and len(trace.t) and held(trace)[last].all()),
     }

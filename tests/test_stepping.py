@@ -86,16 +86,19 @@ def test_a_quiet_stance_never_steps_and_its_soles_stay() -> None:
 
 
 def test_a_forward_push_that_fells_the_stance_is_answered_by_steps_then_stance() -> None:
-    push = (60.0, 0.0, 0.0)  # N s: beyond what the stance rides out for this wearer
-    stance, alone = _run(push, stepping=False, duration=3.0)
+    """The scenario as shipped: 60 N s forward at 1 s, beyond what the stance rides out
+    for this wearer."""
+    stance, alone = _run((60.0, 0.0, 0.0), stepping=False, duration=3.0)
     assert isinstance(stance, WalkingController) and alone.outcome.fell
-    controller, result = _run(push)
+    result, metrics, _ = experiment.simulate_scenario(load_scenario(SCENARIO))
     assert not result.outcome.fell and result.outcome.error is None
-    assert controller.recoveries >= 1 and controller.standing()
+    stepping = metrics["stepping"]
+    assert stepping["recoveries"] >= 1 and 1.0 <= stepping["first_at"] < 1.1
+    assert stepping["standing_again"] and _stands_at_the_end(result)
     soles = result.trace.sole_pos
     assert soles[-1, :, 0].max() - soles[0, :, 0].max() > 0.1  # a step forward
     assert result.trace.diagnostics["stepping"].max() == 1.0
-    assert _stands_at_the_end(result)
+    assert result.trace.diagnostics["stepping"][-1] == 0.0  # standing at the end
 
 
 def test_a_sideways_push_is_met_without_a_step() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from test_metrics import make_trace, times
 
-from sim.stops import COM_SPEED, HOLD, controlled_stop, held
+from sim.stops import COM_SPEED, HOLD, controlled_stop, held, recoveries
 
 RATE = 100.0
 
@@ -86,3 +86,21 @@ def test_the_hold_counts_from_the_last_still_stretch() -> None:
     assert stop["stopped"] and stop["held_for"] >= HOLD
     short = controlled_stop(_standing(duration=2.5, com=wobble), fell=False)
     assert not short["stopped"] and short["held_for"] < HOLD
+
+
+def test_recoveries_count_the_steps_and_whether_the_stance_came_back() -> None:
+    def counting(t, x):
+        x["recoveries"] = np.where(t >= 1.2, 1.0, 0.0) + np.where(t >= 1.8, 1.0, 0.0)
+
+    trace = _standing(stop_at=None)
+    counting(trace.t, trace.diagnostics)
+    assert recoveries(trace, fell=False) == {
+        "recoveries": 2, "first_at": pytest.approx(1.2), "standing_again": True
+    }  # fmt: skip
+    assert not recoveries(trace, fell=True)["standing_again"]
+    moving = _standing(stop_at=None, com=_from(2.5, [0.1, 0.0, 0.8]))
+    assert not recoveries(moving, fell=False)["standing_again"]  # a jump in its last second
+    quiet = _standing(stop_at=None)
+    assert recoveries(quiet, fell=False) == {
+        "recoveries": 0, "first_at": None, "standing_again": True
+    }  # fmt: skip
