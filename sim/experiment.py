@@ -19,8 +19,7 @@ from coex_ctrl.identification import IdentificationConfig, IdentifyingController
 from coex_ctrl.interface import Controller
 from coex_ctrl.joint_pd import JointPDController
 from coex_ctrl.model import RobotModel
-from coex_ctrl.walking import WalkingConfig, WalkingController
-from coex_ctrl.walking.stepping import SteppingController
+from coex_ctrl.walking import SteppingController, WalkingConfig, WalkingController
 from coex_ctrl.wearer import Wearer, custom_wearer, nominal_wearer, study_wearer
 from sim.faults import fault_metrics
 from sim.log import write_rrd
