@@ -37,9 +37,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim.faults import KINDS  # noqa: E402
-from sim.scenario import shown  # noqa: E402
+from sim.faults import KINDS, fault_targets  # noqa: E402
+from sim.scenario import check_keys, shown  # noqa: E402
 from sim.threshold import PHASES, phase_start  # noqa: E402
+from sim.world import SOLE_SITES, robot_motor_joints  # noqa: E402
 
 __all__ = [
     "VERDICTS",
@@ -126,17 +127,17 @@ def parse_fault_grid(table: Any) -> FaultGrid:
     cases = []
     for k, f in enumerate(table["faults"]):
         where = f"fault_grid.faults[{k}]"
-        if not isinstance(f, dict) or sorted(f) != ["kind", "severities", "target"]:
-            got = sorted(f) if isinstance(f, dict) else f
-            raise FaultGridError(
-                f"{where}: expected the keys ['kind', 'severities', 'target'], got {shown(got)}"
-            )
+        check_keys(f, ("kind", "severities", "target"), where, FaultGridError)
         if f["kind"] not in KINDS:
             raise FaultGridError(
                 f"{where}.kind: expected one of {list(KINDS)}, got {shown(f['kind'])}"
             )
-        if not isinstance(f["target"], str):
-            raise FaultGridError(f"{where}.target: expected a name, got {shown(f['target'])}")
+        targets = fault_targets(f["kind"], SOLE_SITES, robot_motor_joints())
+        if f["target"] not in targets:
+            raise FaultGridError(
+                f"{where}.target: {shown(f['target'])} cannot have a {f['kind']} fault; "
+                f"expected one of {targets}"
+            )
         if not isinstance(f["severities"], list) or not f["severities"]:
             raise FaultGridError(
                 f"{where}.severities: expected a non-empty list, got {shown(f['severities'])}"

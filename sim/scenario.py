@@ -59,6 +59,7 @@ __all__ = [
     "load_scenario",
     "parse_scenario",
     "parse_wearer",
+    "check_keys",
     "shown",
     "wearer_label",
 ]
@@ -72,6 +73,19 @@ def shown(value: Any, limit: int = 60) -> str:
         return text
     size = f", {len(value)} items" if isinstance(value, list | dict) else ""
     return f"{text[:limit]}... ({len(text)} characters{size})"
+
+
+def check_keys(entry: Any, keys: tuple[str, ...], where: str, error: type[ValueError]) -> None:
+    """Raise ``error`` unless ``entry`` is a table of exactly ``keys``, naming ``where``
+    and the first unknown or missing key."""
+    if not isinstance(entry, dict):
+        raise error(f"{where}: expected a table of {list(keys)}, got {shown(entry)}")
+    unknown = [k for k in entry if k not in keys]
+    if unknown:
+        raise error(f"{where}: unknown key {shown(unknown[0])}; expected the keys {list(keys)}")
+    missing = [k for k in keys if k not in entry]
+    if missing:
+        raise error(f"{where}: missing key {shown(missing[0])}")
 
 
 class ScenarioError(ValueError):

@@ -45,7 +45,9 @@ GRID = {
         ({"faults": [{"kind": "fire", "target": "r_knee", "severities": [1]}]},
          "fault_grid.faults[0].kind: expected one of"),
         ({"faults": [{"kind": "motor_weak", "target": "r_knee"}]},
-         "fault_grid.faults[0]: expected the keys ['kind', 'severities', 'target']"),
+         "fault_grid.faults[0]: missing key 'severities'"),
+        ({"faults": [{"kind": "motor_weak", "target": "r_knee", "severities": [1], "at": 2}]},
+         "fault_grid.faults[0]: unknown key 'at'; expected the keys"),
         ({"faults": [{"kind": "motor_weak", "target": "r_knee", "severities": [0.5, 2.0]}]},
          "fault_grid.faults[0].severities[1]: expected a number in [0, 1]"),
         ({"step": -1}, "fault_grid.step: expected an integer in [0, 1000]"),
@@ -98,7 +100,7 @@ def test_a_campaign_checks_every_runs_target_and_step(tmp_path: Path) -> None:
     spec = load_campaign(spec_path)
     assert len(fault_tasks(spec, tasks(spec))) == 6 * 3 * 2 * 2 * 3
     spec_path.write_text(text.replace('target = "r_knee"', 'target = "r_elbow"', 1))
-    with pytest.raises(CampaignError, match=r"fault run 6: faults\[0\].target: 'r_elbow'"):
+    with pytest.raises(CampaignError, match=r"fault_grid.faults\[\d\].target: 'r_elbow' cannot"):
         load_campaign(spec_path)
     spec_path.write_text(text.replace("step = 4", "step = 400"))
     with pytest.raises(CampaignError, match=r"fault_grid.step: the plan has steps 0 to"):

@@ -24,6 +24,7 @@ from sim.scenario import (
     ControllerSection,
     ScenarioError,
     SensorsSection,
+    check_keys,
     parse_scenario,
     read_toml,
     shown,
@@ -156,11 +157,7 @@ def _sweeps(data: dict) -> list[Sweep]:
     if not isinstance(raw, list):
         raise CampaignError(f"sweep: expected {_KEYS['sweep']}, got {shown(raw)}")
     for k, s in enumerate(raw):
-        if not isinstance(s, dict) or set(s) != {"key", "values"}:
-            got = sorted(s) if isinstance(s, dict) else s
-            raise CampaignError(
-                f"sweep[{k}]: expected the keys ['key', 'values'], got {shown(got)}"
-            )
+        check_keys(s, ("key", "values"), f"sweep[{k}]", CampaignError)
         if not isinstance(s["key"], str) or not s["key"]:
             raise CampaignError(
                 f"sweep[{k}].key: expected a dotted scenario key, got {shown(s['key'])}"
