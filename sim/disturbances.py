@@ -93,9 +93,13 @@ class PushSchedule:
             total += f
         return total
 
-    def point(self, d: mujoco.MjData) -> np.ndarray:
-        """(3,) where the first push acts (its body's CoM), for logs; NaN without pushes."""
-        return np.array(d.xipos[self._bodies[0]]) if self._bodies else np.full(3, np.nan)
+    def point(self, d: mujoco.MjData, force: np.ndarray) -> np.ndarray:
+        """(3,) where the first push acts (its body's CoM), for logs; NaN while ``force``
+        (the total of the last :meth:`apply`) is zero, so a run's samples before its pushes
+        do not depend on them."""
+        if not self._bodies or not np.any(force):
+            return np.full(3, np.nan)
+        return np.array(d.xipos[self._bodies[0]])
 
 
 # The paper's four pushes at the hip: 200 N for 0.05 s with 10 ms edges (10 N s each).

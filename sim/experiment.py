@@ -24,7 +24,7 @@ from coex_ctrl.wearer import Wearer, custom_wearer, nominal_wearer, study_wearer
 from sim.faults import fault_metrics
 from sim.log import write_rrd
 from sim.metrics import compute_metrics, identification_metrics, write_metrics
-from sim.runner import RunConfig, RunResult, run
+from sim.runner import Checkpoint, RunConfig, RunResult, checkpoint, resume, run
 from sim.scenario import Scenario, WearerSection
 from sim.sensors import SensorConfig
 from sim.stops import controlled_stop, recoveries
@@ -36,6 +36,7 @@ __all__ = [
     "make_controller",
     "resolve_wearer",
     "run_scenario",
+    "scenario_checkpoint",
     "simulate_scenario",
 ]
 
@@ -148,8 +149,33 @@ def run_config(scenario: Scenario) -> RunConfig:
     )
 
 
+def scenario_checkpoint(scenario: Scenario, t: float) -> Checkpoint:
+    """The scenario's run up to ``t`` without its pushes (:func:`sim.runner.checkpoint`),
+    for :func:`simulate_scenario` to continue with the pushes of any run that differs from
+    it only in pushes starting at ``t`` or later and in its duration.
+
+    Raises:
+        ValueError: a push of the scenario starts before ``t``, or ``t`` is past its
+            duration.
+    """
+    early = [p.start for p in scenario.all_pushes() if p.start < t]
+    if early:
+        raise ValueError(f"checkpoint at {t:g} s: the scenario pushes at {early[0]:g} s")
+    world = make_world(scenario)
+    controller = make_controller(scenario, resolve_wearer(scenario.wearer))
+    start = checkpoint(world, controller, run_config(scenario), t)
+    return replace(start, source=_unpushed(scenario))
+
+
+def _unpushed(scenario: Scenario) -> Scenario:
+    """The scenario without its pushes and duration: what a checkpoint of it depends on."""
+    return replace(scenario, pushes=[], push_schedule="none", duration=0.01)
+
+
 def simulate_scenario(
-    scenario: Scenario, progress: Callable[[float], None] | None = None
+    scenario: Scenario,
+    progress: Callable[[float], None] | None = None,
+    start: Checkpoint | None = None,
 ) -> tuple[RunResult, dict, World]:
     """Run a scenario in memory: the run result, its metrics dict and the world it ran in.
 
@@ -159,12 +185,28 @@ def simulate_scenario(
     (:func:`sim.stops.recoveries`). With
     ``controller.model_wearer = "estimated"`` the metrics have ``"identification"``
     (:func:`sim.metrics.identification_metrics`).
+
+    Args:
+        start: a :func:`scenario_checkpoint` of this scenario (the same but for its pushes
+            and duration) to continue instead of running from the stance: the same result
+            but for the wall time, which counts the ticks after it.
+
+    Raises:
+        ValueError: ``start`` is not this scenario's (:func:`sim.runner.resume`).
     """
-    world = make_world(scenario)
-    # the controller's model knows the wearer as listed, not the [uncertainty] changes
-    listed = resolve_wearer(scenario.wearer)
-    controller = make_controller(scenario, listed)
-    result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
+    if start is None:
+        world = make_world(scenario)
+        # the controller's model knows the wearer as listed, not the [uncertainty] changes
+        listed = resolve_wearer(scenario.wearer)
+        controller = make_controller(scenario, listed)
+        result = run(world, controller, run_config(scenario), scenario.all_pushes(), progress)
+    else:
+        if start.source != _unpushed(scenario):
+            raise ValueError(
+                "simulate_scenario: the checkpoint is not of this scenario (it differs in "
+                "more than its pushes and duration)"
+            )
+        result, world = resume(start, run_config(scenario), scenario.all_pushes(), progress)
     info = {
         "scenario": scenario.name,
         "wearer": _wearer_info(scenario.wearer),

@@ -15,10 +15,13 @@ kept.
 
 from __future__ import annotations
 
+import copy
+import math
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -32,7 +35,7 @@ from sim.touchdowns import TouchdownLog
 from sim.trace import FOOT_SITES, Recorder, Sample, Trace
 from sim.world import World
 
-__all__ = ["RunConfig", "RunResult", "run"]
+__all__ = ["Checkpoint", "RunConfig", "RunResult", "checkpoint", "resume", "run"]
 
 REFERENCE_KEYS = ("com_ref", "zmp_ref")
 
@@ -88,10 +91,14 @@ def _ratio(numerator: float, denominator: float, what: str) -> int:
 
 
 class _Loop:
-    """State of one run; ``run`` drives it."""
+    """The whole state of one run: the world, the controller, the sensors, faults and
+    pushes, the trace so far and how the run has ended (if it has); ``run`` drives it,
+    a :class:`Checkpoint` keeps a copy of it."""
 
-    def __init__(self, world: World, config: RunConfig, pushes: Sequence[Push]) -> None:
-        self.world, self.config = world, config
+    def __init__(
+        self, world: World, controller: Controller, config: RunConfig, pushes: Sequence[Push]
+    ) -> None:
+        self.world, self.controller, self.config = world, controller, config
         m = world.model
         self.m, self.d = m, world.data
         self.steps_per_tick = _ratio(
@@ -128,6 +135,11 @@ class _Loop:
         self._sole_sites = [world.sole_sites[f] for f in FOOT_SITES]
         self._velocity = np.zeros((len(FOOT_SITES), 3))
         self._twist = np.zeros(6)
+        self.ticks = 0  # control ticks done
+        self.fell_reason: str | None = None
+        self.t_fall: float | None = None
+        self.error: str | None = None
+        self.spent = dict.fromkeys(("sensors", "controller", "simulation", "recording"), 0.0)
 
     def observe(self, state: State) -> None:
         """Feed the touchdown log this tick's sensed contacts, the soles' velocities and
@@ -223,12 +235,75 @@ class _Loop:
                 tau_cmd=tau_cmd,
                 tau=tau,
                 push_force=self.push_force.copy(),
-                push_point=self.pushes.point(d),
+                push_point=self.pushes.point(d, self.push_force),
                 torso_pitch_rate=float(omega_world[1]),
                 faults=self.faults.acting.astype(float),
                 diagnostics=diagnostics,
             )
         )
+
+    @property
+    def ended(self) -> bool:
+        return self.fell_reason is not None or self.error is not None
+
+    def tick(self) -> None:
+        """One control tick: sense, control, command, record, simulate, check for a fall."""
+        clock = time.perf_counter
+        t0 = clock()
+        self.faults.tick(float(self.d.time))
+        state = self.sensors.read(self.d, self.faults)
+        self.observe(state)
+        t1 = clock()
+        try:
+            command = self.controller.step(state)
+            t2 = clock()
+            tau_cmd, tau = self.apply(command)
+        except Exception:  # reported in the outcome, never hidden
+            self.error = f"at t = {state.t:.3f} s: {traceback.format_exc()}"
+            nan = np.full(self.m.nu, np.nan)
+            self.record(state, Command(nan), nan, nan)  # the state it failed on
+            return
+        t3 = clock()
+        if self.ticks % self.ticks_per_sample == 0:
+            self.record(state, command, tau_cmd, tau)
+        t4 = clock()
+        self.advance()
+        self.fell_reason = self.fall()
+        t5 = clock()
+        self.ticks += 1
+        self.spent["sensors"] += t1 - t0
+        self.spent["controller"] += t2 - t1
+        self.spent["simulation"] += t3 - t2 + t5 - t4
+        self.spent["recording"] += t4 - t3
+        if self.fell_reason:
+            self.t_fall = float(self.d.time)
+
+    def go(self, until: int, progress: Callable[[float], None] | None) -> float:
+        """Tick until ``until`` ticks are done or the run ends; returns the wall time, s."""
+        every = max(1, round(0.1 * self.config.control_rate_hz))
+        wall0 = time.perf_counter()
+        while self.ticks < until and not self.ended:
+            self.tick()
+            if progress and self.ticks % every == 1:
+                progress(float(self.d.time))
+        if progress:
+            progress(float(self.d.time))
+        return time.perf_counter() - wall0
+
+    def result(self, wall_time: float) -> RunResult:
+        outcome = RunOutcome(
+            duration=self.config.duration,
+            t_end=float(self.d.time),
+            fell=self.fell_reason is not None,
+            t_fall=self.t_fall,
+            fall_reason=self.fell_reason,
+            error=self.error,
+        )
+        trace = self.recorder.trace(self.touchdowns.events(), self.touchdowns.recontacts)
+        return RunResult(trace, outcome, wall_time, dict(self.spent), self.faults.ticks.copy())
+
+    def n_ticks(self) -> int:
+        return round(self.config.duration * self.config.control_rate_hz)
 
 
 def _reference(command: Command, key: str) -> np.ndarray:
@@ -257,55 +332,86 @@ def run(
         ValueError: the timestep does not divide the control period, or the record rate
             does not divide the control rate.
     """
-    loop = _Loop(world, config, pushes)
-    n_ticks = round(config.duration * config.control_rate_hz)
-    progress_every = max(1, round(0.1 * config.control_rate_hz))
-    fell_reason, error = None, None
-    t_fall = None
-    spent = dict.fromkeys(("sensors", "controller", "simulation", "recording"), 0.0)
-    clock = time.perf_counter
-    wall0 = clock()
+    loop = _Loop(world, controller, config, pushes)
     mujoco.mj_forward(loop.m, loop.d)
-    for k in range(n_ticks):
-        t0 = clock()
-        loop.faults.tick(float(loop.d.time))
-        state = loop.sensors.read(loop.d, loop.faults)
-        loop.observe(state)
-        t1 = clock()
-        try:
-            command = controller.step(state)
-            t2 = clock()
-            tau_cmd, tau = loop.apply(command)
-        except Exception:  # reported in the outcome, never hidden
-            error = f"at t = {state.t:.3f} s: {traceback.format_exc()}"
-            nan = np.full(loop.m.nu, np.nan)
-            loop.record(state, Command(nan), nan, nan)  # the state it failed on
-            break
-        t3 = clock()
-        if k % loop.ticks_per_sample == 0:
-            loop.record(state, command, tau_cmd, tau)
-        t4 = clock()
-        loop.advance()
-        fell_reason = loop.fall()
-        t5 = clock()
-        spent["sensors"] += t1 - t0
-        spent["controller"] += t2 - t1
-        spent["simulation"] += t3 - t2 + t5 - t4
-        spent["recording"] += t4 - t3
-        if fell_reason:
-            t_fall = float(loop.d.time)
-            break
-        if progress and k % progress_every == 0:
-            progress(float(loop.d.time))
-    if progress:
-        progress(float(loop.d.time))
-    outcome = RunOutcome(
-        duration=config.duration,
-        t_end=float(loop.d.time),
-        fell=fell_reason is not None,
-        t_fall=t_fall,
-        fall_reason=fell_reason,
-        error=error,
-    )
-    trace = loop.recorder.trace(loop.touchdowns.events(), loop.touchdowns.recontacts)
-    return RunResult(trace, outcome, clock() - wall0, spent, loop.faults.ticks.copy())
+    return loop.result(loop.go(loop.n_ticks(), progress))
+
+
+@dataclass(frozen=True, eq=False)
+class Checkpoint:
+    """A run's whole state at a control tick, reached without pushes: the world, the
+    controller, the sensors, the faults and the trace so far. :func:`resume` continues a
+    copy of it, so one checkpoint serves any number of runs that differ only in their
+    pushes (starting at ``t`` or later) and their duration.
+
+    Attributes:
+        t: the simulated time of the next tick, s.
+        config: the settings it ran with (its duration: ``t``).
+        wall_time: wall time of the loop up to here, s.
+        source: what the caller built it from, for its own check
+            (:func:`sim.experiment.scenario_checkpoint`: the scenario, but its pushes and
+            duration).
+    """
+
+    t: float
+    config: RunConfig
+    wall_time: float
+    _loop: _Loop
+    source: Any = None
+
+
+def checkpoint(world: World, controller: Controller, config: RunConfig, t: float) -> Checkpoint:
+    """Run ``controller`` on ``world`` without pushes up to the last tick at or before
+    ``t`` and keep that state (``world`` and ``controller`` are the checkpoint's from
+    then on). A run that falls or fails before ``t`` is kept as it ended: its resumed runs
+    end the same way.
+
+    Raises:
+        ValueError: ``t`` negative or past ``config.duration``, or the rates do not divide
+            (as :func:`run`).
+    """
+    if not 0.0 <= t <= config.duration:
+        raise ValueError(f"checkpoint time must be in [0, {config.duration:g}] s; got {t:g}")
+    loop = _Loop(world, controller, config, ())
+    mujoco.mj_forward(loop.m, loop.d)
+    wall = loop.go(math.floor(t * config.control_rate_hz), None)
+    return Checkpoint(float(loop.d.time), config, wall, loop)
+
+
+def resume(
+    start: Checkpoint,
+    config: RunConfig,
+    pushes: Sequence[Push] = (),
+    progress: Callable[[float], None] | None = None,
+) -> tuple[RunResult, World]:
+    """Continue a copy of ``start`` with ``pushes`` to ``config.duration``: the same
+    result, tick for tick and bit for bit, as :func:`run` from the start with those
+    pushes (``tests/test_runner.py``), except the wall time and the timings, which count
+    this call's ticks only.
+
+    Returns:
+        The run's result and the world it ended in (the checkpoint's copy).
+
+    Raises:
+        ValueError: ``config`` differs from the checkpoint's in more than the duration,
+            the duration ends before the checkpoint, or a push starts before it.
+    """
+    same = replace(start.config, duration=config.duration)
+    if config != same:
+        differ = [
+            f.name for f in fields(RunConfig) if getattr(config, f.name) != getattr(same, f.name)
+        ]
+        raise ValueError(f"resume: the run's config differs from the checkpoint's in {differ}")
+    if config.duration < start.t:
+        raise ValueError(
+            f"resume: duration {config.duration:g} s ends before the checkpoint at {start.t:g} s"
+        )
+    early = [p for p in pushes if p.start < start.t]
+    if early:
+        raise ValueError(
+            f"resume: a push starts at {early[0].start:g} s, before the checkpoint at {start.t:g} s"
+        )
+    loop = copy.deepcopy(start._loop)
+    loop.config = config
+    loop.pushes = PushSchedule(loop.m, list(pushes))
+    return loop.result(loop.go(loop.n_ticks(), progress)), loop.world

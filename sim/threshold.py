@@ -37,7 +37,10 @@ of the run), over the half-foot size along the push (half length for x, half wid
 y). A search whose every run survived is reported as at least that impulse.
 
 Every run is an ordinary cached task: the sequence of forces a search tries follows from
-the outcomes already on disk, so an interrupted sweep replays its cache and goes on.
+the outcomes already on disk, so an interrupted sweep replays its cache and goes on. The
+runs of a task's searches all walk unpushed up to the earliest pulse, so a worker walks
+that part once and continues a copy of it for each run (:mod:`sim.runner`'s checkpoints:
+the same runs bit for bit, a fraction of the time; ``docs/experiments/044-checkpoints.md``).
 """
 
 from __future__ import annotations
@@ -99,11 +102,15 @@ class Search:
         labels: the task's labels plus ``direction``, ``phase``, ``pulse`` (s).
         scenario: the task's scenario data (no push of this search yet).
         start: the pulse's start, s.
+        fork: the earliest pulse start of all the task's searches, s: every run of them
+            walks the same up to then, so they continue one checkpoint of the walk
+            (:func:`sim.experiment.scenario_checkpoint`).
     """
 
     labels: dict[str, Any]
     scenario: dict[str, Any]
     start: float
+    fork: float
 
 
 class ThresholdError(ValueError):
@@ -197,13 +204,14 @@ def phase_start(gait: Any, step: int, phase: str, key: str = "threshold.step") -
 
 def searches(spec: ThresholdSpec, task_labels: dict, scenario: dict, gait: Any) -> list[Search]:
     """The searches of one campaign task, in spec order (direction, phase, pulse)."""
+    starts = {phase: phase_start(gait, spec.step, phase) for phase in spec.phases}
+    fork = max(0.0, min(starts.values()) + spec.offset(0))
     out = []
     for direction in spec.directions:
         for phase in spec.phases:
-            start = phase_start(gait, spec.step, phase)
             for pulse in spec.pulses:
                 labels = task_labels | {"direction": direction, "phase": phase, "pulse": pulse}
-                out.append(Search(labels, scenario, start))
+                out.append(Search(labels, scenario, starts[phase], fork))
     return out
 
 

@@ -68,7 +68,7 @@ class Trace:
         tau_cmd: (N, nu) torques the controller asked for; tau: (N, nu) torques the
             motors applied after saturation, N m.
         push_force: (N, 3) external push force, world axes, N; push_point: (N, 3) where
-            it acts (the pushed body's CoM), m.
+            it acts (the pushed body's CoM; NaN while no push acts), m.
         torso_pitch_rate: (N,) pitch rate of the pelvis/torso, the world y component of
             its angular velocity, rad/s.
         faults: (N, K) 1.0 where a fault of the run acted on the sample's tick, else 0.0

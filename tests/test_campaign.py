@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from same_run import untimed
 
 from sim.campaign import CampaignError, load_campaign, parse_campaign, run_campaign, tasks
 from sim.cli import main
@@ -384,9 +385,9 @@ def test_a_bad_threshold_table_exits_2(tmp_path, capsys, change, names):
 def test_push_threshold_bisects_the_force_and_resumes_from_the_cache(tmp_path):
     from coex_ctrl.gait import plan_footsteps
     from sim.campaign import load_results
-    from sim.experiment import gait_parameters
+    from sim.experiment import gait_parameters, simulate_scenario
     from sim.report import write_report
-    from sim.scenario import load_scenario
+    from sim.scenario import load_scenario, parse_scenario
     from sim.threshold import results
 
     spec = load_campaign(_spec_file(tmp_path, THRESHOLD))
@@ -413,6 +414,11 @@ def test_push_threshold_bisects_the_force_and_resumes_from_the_cache(tmp_path):
         assert push["start"] == pytest.approx(start) and push["duration"] == 0.05
         assert task.scenario["duration"] == pytest.approx(start + 0.05 + 1.0)
         assert task.scenario["push_schedule"] == "none"
+        assert task.fork == push["start"]  # one phase, one run per force: its pulse's start
+    # the runs continue a checkpoint of the walk at the pulse: each is the run from the
+    # stance (tests/test_checkpoint.py), here the last one against its campaign metrics
+    _, straight, _ = simulate_scenario(parse_scenario(task.scenario, "run"))
+    assert untimed(straight) == untimed({k: rows[-1][k] for k in straight})
     (found,) = results(spec.threshold, rows)
     assert found["impulse"] == pytest.approx(lo * 0.05)
     assert found["bounded"] == (not all(survived))

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import ctypes
 import io
+import json
 import os
 import signal
 import sys
+from collections import OrderedDict
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import as_completed as futures_completed
@@ -24,7 +26,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim.scenario import parse_scenario
+from sim.runner import Checkpoint
+from sim.scenario import Scenario, parse_scenario
 
 if TYPE_CHECKING:
     from sim.campaign.spec import Task
@@ -35,8 +38,33 @@ TRACE_SERIES = ("t", "zmp", "zmp_ref", "com", "com_ref", "torso_pitch_rate", "pu
 TRACE_DIAGNOSTICS = ("phase", "plan_offset", "landing_error")
 
 
-def run_task(scenario: dict, rrd: bool) -> tuple[dict, bytes, bytes | None]:
-    """Run one task's scenario in memory (in a worker process).
+# A worker's checkpoints (sim.runner.Checkpoint), by unpushed scenario and time: the
+# runs of a push-threshold campaign's task continue one walk (sim.threshold).
+_CHECKPOINTS: OrderedDict[str, Checkpoint] = OrderedDict()
+CHECKPOINTS_KEPT = 32
+
+
+def _checkpoint(scenario: dict, parsed: Scenario, fork: float) -> Checkpoint:
+    """The worker's checkpoint of ``scenario`` at ``fork`` s, walked on first use; the
+    least recently used goes beyond :data:`CHECKPOINTS_KEPT`."""
+    from sim.experiment import scenario_checkpoint
+
+    unpushed = {k: v for k, v in scenario.items() if k not in ("pushes", "duration")}
+    key = json.dumps([unpushed, fork], sort_keys=True)
+    if key in _CHECKPOINTS:
+        _CHECKPOINTS.move_to_end(key)
+    else:
+        _CHECKPOINTS[key] = scenario_checkpoint(parsed, fork)
+        while len(_CHECKPOINTS) > CHECKPOINTS_KEPT:
+            _CHECKPOINTS.popitem(last=False)
+    return _CHECKPOINTS[key]
+
+
+def run_task(
+    scenario: dict, rrd: bool, fork: float | None = None
+) -> tuple[dict, bytes, bytes | None]:
+    """Run one task's scenario in memory (in a worker process), continuing the worker's
+    checkpoint at ``fork`` s (:class:`~sim.campaign.spec.Task`) when given.
 
     Returns:
         The metrics dict, the ``.npz`` bytes of the :data:`TRACE_SERIES` (and of the
@@ -48,7 +76,9 @@ def run_task(scenario: dict, rrd: bool) -> tuple[dict, bytes, bytes | None]:
     from sim.experiment import simulate_scenario
     from sim.log import write_rrd
 
-    result, metrics, world = simulate_scenario(parse_scenario(scenario, scenario["name"]))
+    parsed = parse_scenario(scenario, scenario["name"])
+    start = None if fork is None else _checkpoint(scenario, parsed, fork)
+    result, metrics, world = simulate_scenario(parsed, start=start)
     trace = result.trace
     buffer = io.BytesIO()
     series = {name: getattr(trace, name) for name in TRACE_SERIES}
@@ -104,7 +134,7 @@ class Executor:
                 self._client = Client(self.scheduler)
             futures = {
                 self._client.submit(
-                    run_task, t.scenario, self.rrd, key=f"coex-run-{t.key}", pure=False
+                    run_task, t.scenario, self.rrd, t.fork, key=f"coex-run-{t.key}", pure=False
                 ): t
                 for t in pending
             }
@@ -118,7 +148,9 @@ class Executor:
                     initializer=_end_with_parent,
                     initargs=(os.getpid(),),
                 )
-            futures = {self._pool.submit(run_task, t.scenario, self.rrd): t for t in pending}
+            futures = {
+                self._pool.submit(run_task, t.scenario, self.rrd, t.fork): t for t in pending
+            }
             done = futures_completed(futures)
         for future in done:
             try:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tqdm import tqdm
@@ -68,7 +68,8 @@ class _Bisection:
         out = []
         for run in range(self.spec.runs_per_force):
             data, labels = pushed(self.spec, search, force, run)
-            out.append(_task(labels, data, self.version, f"{search.labels}"))
+            task = _task(labels, data, self.version, f"{search.labels}")
+            out.append(replace(task, fork=search.fork))
         return out
 
     def history(self, search: Search, runs: Path) -> tuple[list[Task], list[Task]]:

@@ -96,11 +96,14 @@ class Task:
             and each swept key.
         scenario: the full validated scenario as plain data (``dataclasses.asdict``).
         key: the cache key, 16 hex digits (:func:`sim.campaign.cache.task_key`).
+        fork: when the run may continue a checkpoint of its scenario unpushed (s; None:
+            run from the stance); a way of running it, not part of its key.
     """
 
     labels: dict[str, Any]
     scenario: dict[str, Any]
     key: str
+    fork: float | None = None
 
 
 _KEYS = {
