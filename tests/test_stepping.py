@@ -53,6 +53,8 @@ def test_the_capture_point_of_a_translating_robot_is_ahead_by_its_speed_over_ome
     omega = np.sqrt(g / (kin.com[2] - ground))
     expected = kin.com[:2] + (R @ u)[:2] / omega
     np.testing.assert_allclose(capture_point(kin, v, ground, g), expected, atol=1e-12)
+    with pytest.raises(ValueError, match="expected a height above zero"):
+        capture_point(kin, v, kin.com[2] + 0.01, g)  # a CoM below its soles: no pendulum
 
 
 def _run(push: tuple[float, float, float] | None, stepping: bool = True, duration: float = 5.0):

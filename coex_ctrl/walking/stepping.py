@@ -59,8 +59,18 @@ MAX_CAPTURE_MARGIN = 0.1  # m
 
 def capture_point(kin: kinematics.Kinematics, v: np.ndarray, ground: float, g: float) -> np.ndarray:
     """(2,) the linear inverted pendulum's capture point ``c + ċ / ω`` (world x, y, m),
-    ``ω = √(g / (c_z - ground))``; ``v`` the generalized velocity, ``g`` > 0 in m/s²."""
-    omega = np.sqrt(g / (kin.com[2] - ground))
+    ``ω = √(g / (c_z - ground))``; ``v`` the generalized velocity, ``g`` > 0 in m/s².
+
+    Raises:
+        ValueError: the CoM at or below ``ground`` (no pendulum: a fallen robot).
+    """
+    height = kin.com[2] - ground
+    if not height > 0.0:
+        raise ValueError(
+            f"capture point: the CoM is {height:.3f} m above the ground at {ground:.3f} m; "
+            "expected a height above zero"
+        )
+    omega = np.sqrt(g / height)
     return kin.com[:2] + (kin.J_com[:2] @ v) / omega
 
 
@@ -138,7 +148,8 @@ class SteppingController:
 
     def outside(self, state: State, kin: kinematics.Kinematics) -> bool:
         """Whether the capture point is beyond the soles in contact along x, front or
-        back, less ``capture_margin`` (all soles when none reports contact)."""
+        back, less ``capture_margin`` (all soles when none reports contact); never for a
+        CoM at or below the soles, which no step catches."""
         feet = [f for f in SOLE.values() if state.feet[f].contact] or list(SOLE.values())
         contact = self.walk.contacts[feet[0]]
         ends = [
@@ -150,7 +161,10 @@ class SteppingController:
             for sy in (-1.0, 1.0)
         ]  # the soles' corners along world x
         ground = float(np.mean([kin.pos[f][2] for f in feet]))
-        xi = capture_point(kin, state.v, ground, self._g)
+        try:
+            xi = capture_point(kin, state.v, ground, self._g)
+        except ValueError:  # the CoM at or below the soles
+            return False
         margin = self.capture_margin
         return not min(ends) + margin <= xi[0] <= max(ends) - margin
 
