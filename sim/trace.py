@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FOOT_SITES", "Recorder", "Sample", "Trace"]
+__all__ = ["FOOT_SITES", "Recorder", "Sample", "Trace", "differences"]
 
 FOOT_SITES = ("l_sole", "r_sole")
 
@@ -169,3 +169,31 @@ class Recorder:
             recontacts=recontacts,
             **arrays,
         )
+
+
+def differences(a: Trace, b: Trace) -> list[str]:
+    """The fields in which two traces differ (NaN equal to NaN; a diagnostic named
+    ``diagnostics.<key>``), the controller's wall-clock timings (the diagnostics named
+    ``*_time``) aside: empty for the same run twice."""
+    out = []
+    for name in Trace.__dataclass_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        if name == "diagnostics":
+            keys = sorted(k for k in set(x) | set(y) if not k.endswith("_time"))
+            out += [
+                f"diagnostics.{k}"
+                for k in keys
+                if k not in x or k not in y or not _equal(x[k], y[k])
+            ]
+        elif not _equal(x, y):
+            out.append(name)
+    return out
+
+
+def _equal(x: object, y: object) -> bool:
+    x, y = np.asarray(x), np.asarray(y)
+    if x.shape != y.shape:
+        return False
+    if np.issubdtype(x.dtype, np.number) and np.issubdtype(y.dtype, np.number):
+        return bool(np.array_equal(x, y, equal_nan=True))
+    return bool(np.array_equal(x, y))

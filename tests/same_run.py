@@ -2,28 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
-import numpy as np
-
-
-def _timing(name: str) -> bool:
-    return name.endswith("_time") or name.endswith("_time_ms")
+from sim.trace import differences
 
 
 def assert_same_trace(a, b) -> None:
     """Every series of two traces equal (NaN where NaN), the controller's wall-clock
-    timings aside."""
-    for f in dataclasses.fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, dict):
-            assert set(x) == set(y), f.name
-            for k in x:
-                if not _timing(k):
-                    np.testing.assert_array_equal(x[k], y[k], err_msg=f"{f.name}.{k}")
-        else:
-            np.testing.assert_array_equal(x, y, err_msg=f.name)
+    timings aside (:func:`sim.trace.differences`)."""
+    assert differences(a, b) == []
+
+
+def _timing(name: str) -> bool:
+    return name.endswith("_time") or name.endswith("_time_ms")
 
 
 def _untimed(metrics: dict) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from sim.disturbances import Push
 from sim.experiment import scenario_checkpoint, simulate_scenario
 from sim.runner import RunConfig, checkpoint, resume, run
 from sim.scenario import load_scenario
+from sim.trace import differences
 from sim.world import build_world, standing_pose
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -99,3 +101,16 @@ def test_a_checkpoint_of_another_scenario_is_refused():
         simulate_scenario(base.replace(wearer=3), start=start)
     with pytest.raises(ValueError, match="pushes at 5.61 s"):
         scenario_checkpoint(base.replace(push_schedule="paper", duration=6.0), 5.7)
+
+
+def test_differences_names_what_differs_and_leaves_the_timings_aside():
+    result = run(_standing_world(), Counting(np.zeros(8)), RunConfig(duration=0.1))
+    trace = result.trace
+    assert differences(trace, trace) == []
+    diagnostics = trace.diagnostics | {"solve_time": trace.diagnostics["calls"] * 0.5}
+    changed = dataclasses.replace(
+        trace,
+        com=trace.com + np.where(np.arange(len(trace))[:, None] == 3, 1e-15, 0.0),
+        diagnostics=diagnostics | {"calls": trace.diagnostics["calls"] + 1.0},
+    )
+    assert differences(trace, changed) == ["com", "diagnostics.calls"]
