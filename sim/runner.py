@@ -11,6 +11,11 @@ The run stops at the requested duration, at a fall (the pelvis below a height, o
 other than a foot touching the floor), or when the controller raises or returns an invalid
 command: the run then ends, the reason is reported in the outcome, and the trace so far is
 kept.
+
+A :class:`Checkpoint` keeps the whole loop at a tick of a run without pushes;
+:func:`resume` continues a copy of it with pushes that start from then on, the same run
+as from the start, so runs that share their first seconds walk them once
+(docs/experiments/044-checkpoints.md).
 """
 
 from __future__ import annotations
@@ -413,5 +418,6 @@ def resume(
         )
     loop = copy.deepcopy(start._loop)
     loop.config = config
+    loop.spent = dict.fromkeys(loop.spent, 0.0)
     loop.pushes = PushSchedule(loop.m, list(pushes))
     return loop.result(loop.go(loop.n_ticks(), progress)), loop.world

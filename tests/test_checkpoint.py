@@ -114,3 +114,9 @@ def test_differences_names_what_differs_and_leaves_the_timings_aside():
         diagnostics=diagnostics | {"calls": trace.diagnostics["calls"] + 1.0},
     )
     assert differences(trace, changed) == ["com", "diagnostics.calls"]
+
+
+def test_a_resumed_runs_timings_are_its_own_ticks():
+    start = checkpoint(_standing_world(), Counting(np.zeros(8)), RunConfig(duration=0.3), 0.2)
+    resumed, _ = resume(start, RunConfig(duration=0.3))
+    assert 0.0 < sum(resumed.timings.values()) <= resumed.wall_time
